@@ -1,0 +1,5 @@
+"""``python -m terrainctl``."""
+
+from terrainctl.cli import main
+
+main()

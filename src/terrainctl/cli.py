@@ -1,0 +1,152 @@
+"""The ``terrainctl`` command line: parse options, call one library function, print.
+
+Exit codes: 0 success; 1 some recordings failed (``--keep-going``); 2 bad usage,
+configuration or dataset; 3 an unreadable, corrupt or under-delivering log; 4 an output
+that cannot be written.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from terrainctl import __version__
+from terrainctl.errors import TerrainctlError
+
+app = typer.Typer(
+    name="terrainctl",
+    help="Terrain classifiers and a terrain-aware gait supervisor from robot sensor logs.",
+    no_args_is_help=True,
+    rich_markup_mode="rich",
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out = Console()
+err = Console(stderr=True)
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"terrainctl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print version.")
+    ] = False,
+) -> None:
+    """Terrain classifiers and a terrain-aware gait supervisor from robot sensor logs."""
+
+
+class _RichProgress:
+    """IngestProgress drawn with rich on stderr: one bar per file, one overall."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+        self.overall = progress.add_task("recordings", total=None)
+        self.file: Any = None
+
+    def recording_started(self, index: int, total: int, source: str) -> None:
+        self.progress.update(self.overall, total=total, completed=index)
+        self.file = self.progress.add_task(f"  {source}", total=None)
+
+    def messages_read(self, n: int, total: int | None) -> None:
+        self.progress.update(self.file, advance=n, total=total)
+
+    def recording_done(self, status: str) -> None:
+        self.progress.remove_task(self.file)
+        self.progress.advance(self.overall)
+
+
+def _summary_table(summary: Any) -> Table:
+    table = Table(title=f"ingest → {summary.captures}", show_lines=False)
+    for column in ("recording", "label", "format", "status", "messages", "tables", "duration"):
+        table.add_column(column, justify="right" if column in {"messages", "duration"} else "left")
+    for row in summary.recordings:
+        status = summary.status.get(row["recording_id"], "failed")
+        tables = ", ".join(f"{m} {n}" for m, n in (row["tables"] or []))
+        duration = f"{row['duration_s']:.2f} s" if row["duration_s"] is not None else ""
+        style = {"failed": "red", "skipped": "dim"}.get(status, "")
+        table.add_row(
+            row["source"], row["label"] or "", row["format"], status,
+            str(row["n_messages"]), tables or "-", duration, style=style,
+        )  # fmt: skip
+    return table
+
+
+def _json_summary(summary: Any) -> dict[str, Any]:
+    return {
+        "captures": str(summary.captures),
+        "counts": summary.counts(),
+        "recordings": [
+            r | {"status": summary.status.get(r["recording_id"]), "tables": dict(r["tables"] or [])}
+            for r in summary.recordings
+        ],
+    }
+
+
+@app.command()
+def ingest(
+    dataset: Annotated[
+        Path, typer.Argument(help="Dataset directory (DATASET/<label>/<logs> or a manifest), or one log.")
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Captures directory to write.")],
+    topic: Annotated[
+        list[str] | None,
+        typer.Option("--topic", help="MODALITY=TOPIC, e.g. ft=/foot/ft (repeatable)."),
+    ] = None,
+    keep_going: Annotated[
+        bool, typer.Option("--keep-going", help="Ingest the other recordings when one fails.")
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Redo recordings whose source hash is unchanged.")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
+) -> None:
+    """Read ROS1 bags, ROS2 bags (sqlite3 / MCAP), raw MCAP and Parquet into canonical tables.
+
+    Writes one Parquet table per modality and recording under OUTPUT/<modality>/ and
+    OUTPUT/recordings.parquet with per-topic message counts checked against each file's index.
+    """
+    from terrainctl.ingest import ingest as run_ingest
+    from terrainctl.io.dataset import parse_topic_overrides
+    from terrainctl.io.routing import TOPIC_MODALITIES
+
+    overrides = parse_topic_overrides(topic or [], TOPIC_MODALITIES)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+        summary = run_ingest(
+            dataset, output, topic_overrides=overrides, keep_going=keep_going, force=force,
+            progress=_RichProgress(bars),
+        )  # fmt: skip
+    if as_json:
+        sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")
+    else:
+        out.print(_summary_table(summary))
+        counts = summary.counts()
+        out.print(
+            f"{counts['ingested']} ingested, {counts['skipped']} unchanged, {counts['failed']} failed"
+        )
+    for row in summary.failed:
+        err.print(f"[red]error:[/red] {row['error']}", highlight=False, soft_wrap=True)
+    if summary.failed:
+        raise typer.Exit(1)
+
+
+def main() -> None:
+    """Console-script entry point: TerrainctlError → one line on stderr and its exit code."""
+    try:
+        app()
+    except TerrainctlError as error:
+        err.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
+        sys.exit(error.exit_code)

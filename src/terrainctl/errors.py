@@ -1,0 +1,50 @@
+"""The error hierarchy: one root the CLI catches, one subclass per area.
+
+Every message names the file, topic or value at fault and, where there is one, the fix.
+"""
+
+from __future__ import annotations
+
+
+class TerrainctlError(Exception):
+    """Root of every error terrainctl raises on purpose."""
+
+    exit_code = 1
+
+
+class ConfigError(TerrainctlError):
+    """A manifest, ``terrainctl.toml`` or command-line option is invalid."""
+
+    exit_code = 2
+
+
+class DatasetError(TerrainctlError):
+    """A dataset directory cannot be read as a set of recordings."""
+
+    exit_code = 2
+
+
+class ReaderError(TerrainctlError):
+    """A log file is truncated, corrupt, empty, of an unknown format or under-delivers."""
+
+    exit_code = 3
+
+
+class MessageError(ReaderError):
+    """One message is malformed (e.g. an Image whose data length is not height x step)."""
+
+
+class OutputError(TerrainctlError):
+    """An output directory or file cannot be written."""
+
+    exit_code = 4
+
+
+__all__ = [
+    "ConfigError",
+    "DatasetError",
+    "MessageError",
+    "OutputError",
+    "ReaderError",
+    "TerrainctlError",
+]

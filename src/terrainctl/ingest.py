@@ -1,0 +1,298 @@
+"""``terrainctl ingest``: a dataset of logs → canonical capture tables + ``recordings.parquet``.
+
+Layout written under CAPTURES::
+
+    recordings.parquet                 one row per recording (counts, hash, error, ...)
+    <modality>/<recording_id>.parquet  one file per modality and recording
+
+A recording whose source hash is unchanged since the last run is skipped (``force``
+redoes it). A failing recording leaves none of its tables behind; without ``keep_going``
+the run stops at the first failure, with it every other recording is still ingested.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from terrainctl import __version__
+from terrainctl.errors import OutputError, TerrainctlError
+from terrainctl.io.capture import CaptureResult, capture_log, describe_error, message_counts
+from terrainctl.io.dataset import (
+    DatasetConfig,
+    RecordingSpec,
+    content_sha256,
+    discover,
+    load_config,
+    recording_id,
+)
+from terrainctl.io.formats import Format, detect_format
+from terrainctl.io.parquet_input import capture_parquet
+from terrainctl.io.tables import MODALITIES, TableWriter, write_table_atomic
+
+RECORDINGS_FILE = "recordings.parquet"
+
+TOPIC_STRUCT = pa.struct(
+    [
+        ("topic", pa.string()),
+        ("msgtype", pa.string()),
+        ("modality", pa.string()),
+        ("count", pa.int64()),
+        ("in_range", pa.int64()),
+        ("index_count", pa.int64()),
+    ]
+)
+RECORDINGS_SCHEMA = pa.schema(
+    [
+        ("recording_id", pa.string()),
+        ("source", pa.string()),
+        ("sha256", pa.string()),
+        ("format", pa.string()),
+        ("label", pa.string()),
+        ("split", pa.string()),
+        ("group", pa.string()),
+        ("start_s", pa.float64()),
+        ("end_s", pa.float64()),
+        ("params", pa.string()),
+        ("topics", pa.list_(TOPIC_STRUCT)),
+        ("tables", pa.map_(pa.string(), pa.int64())),
+        ("n_messages", pa.int64()),
+        ("t_start_ns", pa.int64()),
+        ("t_end_ns", pa.int64()),
+        ("duration_s", pa.float64()),
+        ("warnings", pa.list_(pa.string())),
+        ("error", pa.string()),
+    ],
+    metadata={"terrainctl.version": __version__, "terrainctl.table": "recordings"},
+)
+
+
+class IngestProgress(Protocol):
+    """Callbacks the CLI implements to draw progress (the core never prints)."""
+
+    def recording_started(self, index: int, total: int, source: str) -> None: ...
+
+    def messages_read(self, n: int, total: int | None) -> None: ...
+
+    def recording_done(self, status: str) -> None: ...
+
+
+@dataclass
+class IngestSummary:
+    """Outcome of one ``ingest`` run: one record per recording, in dataset order."""
+
+    captures: Path
+    recordings: list[dict[str, Any]] = field(default_factory=list)
+    status: dict[str, str] = field(default_factory=dict)  # recording_id → ingested|skipped|failed
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        return [r for r in self.recordings if r["error"] is not None]
+
+    def counts(self) -> dict[str, int]:
+        """Number of recordings per status."""
+        out = {"ingested": 0, "skipped": 0, "failed": 0}
+        for status in self.status.values():
+            out[status] += 1
+        return out
+
+
+def _table_path(captures: Path, modality: str, rid: str) -> Path:
+    return captures / modality / f"{rid}.parquet"
+
+
+def _read_previous(captures: Path) -> dict[str, dict[str, Any]]:
+    path = captures / RECORDINGS_FILE
+    if not path.is_file():
+        return {}
+    try:
+        rows = pq.read_table(path).to_pylist()
+    except (OSError, pa.ArrowException):
+        return {}  # an unreadable index only costs a re-ingest
+    return {row["recording_id"]: row for row in rows}
+
+
+def _unchanged(row: dict[str, Any] | None, captures: Path) -> bool:
+    if row is None or row["error"] is not None:
+        return False
+    tables = dict(row["tables"] or [])
+    return all(_table_path(captures, m, row["recording_id"]).is_file() for m in tables)
+
+
+def _remove_tables(captures: Path, rid: str) -> None:
+    for modality in MODALITIES:
+        _table_path(captures, modality, rid).unlink(missing_ok=True)
+
+
+def _record(
+    spec: RecordingSpec, rid: str, sha: str, fmt: str, result: CaptureResult | None
+) -> dict[str, Any]:
+    topics = message_counts(result) if result else []
+    start = result.t_start_ns if result else None
+    end = result.t_end_ns if result else None
+    return {
+        "recording_id": rid,
+        "source": spec.source,
+        "sha256": sha,
+        "format": fmt,
+        "label": spec.label,
+        "split": spec.split,
+        "group": spec.group or rid,
+        "start_s": spec.start_s,
+        "end_s": spec.end_s,
+        "params": json.dumps(spec.params, sort_keys=True),
+        "topics": topics,
+        "tables": sorted(result.tables.items()) if result else [],
+        "n_messages": sum(t["count"] for t in topics),
+        "t_start_ns": start,
+        "t_end_ns": end,
+        "duration_s": (end - start) / 1e9 if start is not None and end is not None else None,
+        "warnings": result.warnings if result else [],
+        "error": None,
+    }
+
+
+def _capture(
+    spec: RecordingSpec,
+    rid: str,
+    fmt: Format,
+    config: DatasetConfig,
+    captures: Path,
+    advance: Callable[[int, int | None], None] | None,
+) -> CaptureResult:
+    """Ingest one recording; on any error no table of it is left behind."""
+    constants = {"recording_id": rid, "label": spec.label, "split": spec.split,
+                 "group": spec.group or rid}  # fmt: skip
+    writers: dict[str, TableWriter] = {}
+
+    def open_writer(modality: str) -> TableWriter:
+        if modality not in writers:
+            writers[modality] = TableWriter(_table_path(captures, modality, rid), modality, constants)
+        return writers[modality]
+
+    try:
+        if fmt is Format.PARQUET:
+            result = capture_parquet(spec, config, open_writer)
+        else:
+            result = capture_log(spec, fmt, config, open_writer, advance)
+        for modality, writer in sorted(writers.items()):
+            writer.commit()
+            result.tables[modality] = writer.rows
+    except BaseException:
+        for writer in writers.values():
+            writer.abort()
+        _remove_tables(captures, rid)
+        raise
+    return result
+
+
+def ingest(
+    dataset: Path,
+    captures: Path,
+    *,
+    topic_overrides: dict[str, str] | None = None,
+    keep_going: bool = False,
+    force: bool = False,
+    progress: IngestProgress | None = None,
+) -> IngestSummary:
+    """Ingest every recording of ``dataset`` into ``captures``; see the module docstring.
+
+    Raises the first recording's TerrainctlError unless ``keep_going``; failures are then
+    listed in the summary (and ``recordings.parquet``) instead.
+    """
+    specs = discover(dataset)
+    config = load_config(dataset if dataset.is_dir() else dataset.parent, topic_overrides)
+    try:
+        captures.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{captures}: cannot create the output directory ({err.strerror})"
+        raise OutputError(msg) from None
+    previous = _read_previous(captures)
+    summary = IngestSummary(captures)
+    sources_by_id: dict[str, str] = {}
+    try:
+        for index, spec in enumerate(specs):
+            if progress:
+                progress.recording_started(index, len(specs), spec.source)
+            row, status, error = _one(
+                spec, config, captures, previous, force, sources_by_id, progress
+            )
+            summary.recordings.append(row)
+            summary.status[row["recording_id"]] = status
+            if progress:
+                progress.recording_done(status)
+            if error is not None and not keep_going:
+                raise error
+    finally:
+        done = {r["source"] for r in summary.recordings}
+        later = {s.source for s in specs} - done  # not reached when the run stopped early
+        carried = [r for r in previous.values() if r["source"] in later]
+        _write_recordings(captures, summary.recordings + carried)
+    return summary
+
+
+def _one(
+    spec: RecordingSpec,
+    config: DatasetConfig,
+    captures: Path,
+    previous: dict[str, dict[str, Any]],
+    force: bool,
+    sources_by_id: dict[str, str],
+    progress: IngestProgress | None,
+) -> tuple[dict[str, Any], str, TerrainctlError | None]:
+    """Ingest or skip one recording: (its recordings.parquet row, status, error or None)."""
+    sha, fmt_name, rid = "", "", ""
+    try:
+        fmt = detect_format(spec.path)
+        fmt_name = fmt.value
+        sha = content_sha256(spec.path)
+        rid = recording_id(sha, spec)
+        if rid in sources_by_id:
+            msg = (
+                f"{spec.path}: same content and range as {sources_by_id[rid]}; "
+                "remove the copy or give it another range"
+            )
+            raise TerrainctlError(msg)
+        sources_by_id[rid] = spec.source
+        prior = previous.get(rid)
+        if not force and prior is not None and _unchanged(prior, captures):
+            prior.update(_spec_columns(spec, rid))
+            return prior, "skipped", None
+        advance = progress.messages_read if progress else None
+        result = _capture(spec, rid, fmt, config, captures, advance)
+        return _record(spec, rid, sha, fmt_name, result), "ingested", None
+    except TerrainctlError as err:
+        rid = rid or recording_id(sha or f"unreadable:{spec.source}", spec)
+        row = _record(spec, rid, sha, fmt_name, None)
+        row["error"] = describe_error(err)
+        return row, "failed", err
+
+
+def _spec_columns(spec: RecordingSpec, rid: str) -> dict[str, Any]:
+    """Manifest columns of a skipped recording (they may change without the content)."""
+    return {
+        "source": spec.source,
+        "label": spec.label,
+        "split": spec.split,
+        "group": spec.group or rid,
+        "params": json.dumps(spec.params, sort_keys=True),
+    }
+
+
+def _write_recordings(captures: Path, rows: list[dict[str, Any]]) -> None:
+    """Write recordings.parquet and prune tables of recordings no longer in the dataset."""
+    keep = {r["recording_id"] for r in rows if r["error"] is None}
+    for modality in MODALITIES:
+        folder = captures / modality
+        if folder.is_dir():
+            for path in folder.glob("*.parquet"):
+                if path.stem not in keep:
+                    path.unlink()
+    table = pa.Table.from_pylist(rows, schema=RECORDINGS_SCHEMA)
+    write_table_atomic(table, captures / RECORDINGS_FILE)

@@ -1,0 +1,93 @@
+"""Bulk decoding of fixed-layout messages with numpy, instead of one Python object each.
+
+``WrenchStamped`` and ``Imu`` are a ``std_msgs/Header`` followed by a fixed number of
+float64 values (6 and 37); ``Wrench`` is the float64 block alone. Their wire layout is
+therefore known once the frame_id length is read, in both encodings:
+
+- CDR (little-endian, ``00 01`` encapsulation): 4-byte encapsulation, ``int32 sec``,
+  ``uint32 nanosec``, ``uint32 len`` (including the NUL), the chars, padding so the
+  float64 block starts 8-aligned relative to the end of the encapsulation.
+- ROS1: ``uint32 seq``, ``uint32 sec``, ``uint32 nsec``, ``uint32 len`` (no NUL), the
+  chars, the float64 block, no alignment.
+
+A batch whose messages do not all match their layout exactly (big-endian CDR, a custom
+definition with other fields, trailing bytes) returns None, and the caller falls back to
+the generic deserializer for that batch.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+# msgtype → (has header, number of float64 values)
+LAYOUTS: dict[str, tuple[bool, int]] = {
+    "geometry_msgs/msg/WrenchStamped": (True, 6),
+    "geometry_msgs/msg/Wrench": (False, 6),
+    "sensor_msgs/msg/Imu": (True, 37),
+}
+
+
+class Batch(NamedTuple):
+    """Decoded batch: stamps (int64 ns, or None without header), frame ids, values (N, k)."""
+
+    stamp_ns: NDArray[np.int64] | None
+    frame_id: list[str]
+    values: NDArray[np.float64]
+
+
+def _gather_u32(buf: NDArray[np.uint8], pos: NDArray[np.int64]) -> NDArray[np.int64]:
+    idx = pos[:, None] + np.arange(4)
+    return buf[idx].copy().view("<u4")[:, 0].astype(np.int64)
+
+
+def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | None:
+    """Decode ``datas`` (all of ``msgtype`` in ``encoding``) or return None if any differs."""
+    has_header, nvals = LAYOUTS[msgtype]
+    if not datas or encoding not in {"cdr", "ros1"}:
+        return None
+    lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
+    starts = np.zeros(len(datas), dtype=np.int64)
+    np.cumsum(lengths[:-1], out=starts[1:])
+    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    base = starts + (4 if encoding == "cdr" else 0)
+    if encoding == "cdr":
+        # byte 1 of the encapsulation header is 1 for little-endian CDR
+        if lengths.min() < 4 or np.any(buf[starts + 1] != 1) or np.any(buf[starts] != 0):
+            return None
+    stamp_ns: NDArray[np.int64] | None = None
+    frame_ids: list[str] = []
+    if has_header:
+        off = 0 if encoding == "cdr" else 4  # skip ROS1 seq
+        if np.any(lengths < (base - starts) + off + 12):
+            return None
+        sec = _gather_u32(buf, base + off)
+        nsec = _gather_u32(buf, base + off + 4)
+        if encoding == "cdr":
+            sec = np.where(sec >= 2**31, sec - 2**32, sec)  # int32 in CDR
+        strlen = _gather_u32(buf, base + off + 8)
+        text_at = base + off + 12
+        if encoding == "cdr":
+            rel = off + 12 + strlen
+            value_at = base + ((rel + 7) // 8) * 8
+            text_len = np.maximum(strlen - 1, 0)
+        else:
+            value_at = text_at + strlen
+            text_len = strlen
+        stamp_ns = sec * 1_000_000_000 + nsec
+    else:
+        value_at = base
+    if np.any(value_at + 8 * nvals != starts + lengths):
+        return None
+    if has_header:
+        frame_ids = [
+            bytes(d[t - s : t - s + n]).decode("utf-8", errors="replace")
+            for d, s, t, n in zip(
+                datas, starts.tolist(), text_at.tolist(), text_len.tolist(), strict=True
+            )
+        ]
+    idx = value_at[:, None] + np.arange(8 * nvals)
+    values = buf[idx].copy().view("<f8").reshape(len(datas), nvals)
+    return Batch(stamp_ns, frame_ids, values)

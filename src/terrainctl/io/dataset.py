@@ -1,0 +1,261 @@
+"""Dataset directories: which recordings they hold, with labels, ranges and parameters.
+
+A dataset is either ``DATASET/<label>/<files>`` (the label is the first directory under the
+root) or a ``manifest.toml`` / ``manifest.csv`` at its root listing every recording. An
+optional ``terrainctl.toml`` maps topics to modalities. Both are validated against the JSON
+Schemas in ``schemas/``. A single log file or bag directory is a dataset of one recording.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.formats import LOG_SUFFIXES, sniff_format
+
+MANIFEST_COLUMNS = ("file", "label", "start", "end", "split", "group")
+
+
+@dataclass(frozen=True)
+class RecordingSpec:
+    """One recording to ingest: a log file (or bag directory) and what is known of it.
+
+    ``start_s`` / ``end_s`` bound the labelled range in seconds after the recording's first
+    message (None = open); ``params`` are free per-recording values such as ``v_lift``.
+    """
+
+    path: Path
+    source: str
+    label: str | None = None
+    split: str | None = None
+    group: str | None = None
+    start_s: float | None = None
+    end_s: float | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Parsed ``terrainctl.toml`` (all optional)."""
+
+    topics: dict[str, str] = field(default_factory=dict)
+    ros_distro: str = "humble"
+    parquet_modality: str | None = None
+    parquet_columns: dict[str, str] = field(default_factory=dict)
+
+
+def schema_dir() -> Path:
+    """Where the JSON Schemas live: inside the installed package, or the repo's ``schemas/``."""
+    packaged = Path(__file__).resolve().parent.parent / "schemas"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parents[3] / "schemas"
+
+
+@cache
+def load_schema(name: str) -> dict[str, Any]:
+    """The JSON Schema ``schemas/<name>.schema.json``."""
+    schema: dict[str, Any] = json.loads((schema_dir() / f"{name}.schema.json").read_text())
+    return schema
+
+
+def validate(document: Any, schema_name: str, where: Path) -> None:
+    """Raise ConfigError naming the file and the first offending value."""
+    validator = jsonschema.Draft202012Validator(load_schema(schema_name))
+    errors = sorted(validator.iter_errors(document), key=lambda e: list(e.absolute_path))
+    if errors:
+        err = errors[0]
+        at = "/".join(str(p) for p in err.absolute_path) or "(top level)"
+        msg = f"{where}: {at}: {err.message} (see schemas/{schema_name}.schema.json)"
+        raise ConfigError(msg)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        msg = f"{path}: not valid TOML ({err})"
+        raise ConfigError(msg) from None
+
+
+def load_config(root: Path, overrides: dict[str, str] | None = None) -> DatasetConfig:
+    """``terrainctl.toml`` at the dataset root (if any), with ``--topic`` overrides on top."""
+    doc: dict[str, Any] = {}
+    path = root / "terrainctl.toml"
+    if root.is_dir() and path.is_file():
+        doc = _read_toml(path)
+        validate(doc, "config", path)
+    topics = dict(doc.get("topics", {}))
+    topics.update(overrides or {})
+    parquet = doc.get("parquet", {})
+    return DatasetConfig(
+        topics=topics,
+        ros_distro=doc.get("ros_distro", "humble"),
+        parquet_modality=parquet.get("modality"),
+        parquet_columns=dict(parquet.get("columns", {})),
+    )
+
+
+def parse_topic_overrides(values: list[str], modalities: tuple[str, ...]) -> dict[str, str]:
+    """``["ft=/foot/ft"]`` → ``{"ft": "/foot/ft"}``, rejecting unknown modalities."""
+    out: dict[str, str] = {}
+    for value in values:
+        modality, sep, topic = value.partition("=")
+        if not sep or not topic:
+            msg = f"--topic {value!r}: expected MODALITY=TOPIC, e.g. ft=/foot/ft"
+            raise ConfigError(msg)
+        if modality not in modalities:
+            msg = f"--topic {value!r}: unknown modality {modality!r} (one of {', '.join(modalities)})"
+            raise ConfigError(msg)
+        out[modality] = topic
+    return out
+
+
+def discover(root: Path) -> list[RecordingSpec]:
+    """The recordings of dataset ``root``, in a deterministic (sorted) order."""
+    if not root.exists():
+        msg = f"{root}: no such file or directory"
+        raise DatasetError(msg)
+    if root.is_file() or (root / "metadata.yaml").is_file():
+        return [RecordingSpec(path=root, source=root.name)]
+    if (root / "manifest.toml").is_file():
+        return _from_manifest(root, _manifest_toml(root / "manifest.toml"), root / "manifest.toml")
+    if (root / "manifest.csv").is_file():
+        return _from_manifest(root, _manifest_csv(root / "manifest.csv"), root / "manifest.csv")
+    specs = [
+        RecordingSpec(path=path, source=path.relative_to(root).as_posix(), label=_label(root, path))
+        for path in _walk_logs(root)
+    ]
+    if not specs:
+        msg = (
+            f"{root}: no log files found; expected DATASET/<label>/<recording>.(bag|db3|mcap|"
+            "parquet), ROS2 bag directories, or a manifest.toml"
+        )
+        raise DatasetError(msg)
+    return specs
+
+
+def _label(root: Path, path: Path) -> str | None:
+    parts = path.relative_to(root).parts
+    return parts[0] if len(parts) > 1 else None
+
+
+def _walk_logs(directory: Path) -> list[Path]:
+    """Log files and bag directories under ``directory``; files inside a bag are not separate."""
+    found: list[Path] = []
+    for child in sorted(directory.iterdir()):
+        if child.name.startswith("."):
+            continue
+        if child.is_dir():
+            if (child / "metadata.yaml").is_file():
+                found.append(child)
+            else:
+                found.extend(_walk_logs(child))
+        elif child.suffix in LOG_SUFFIXES or sniff_format(child) is not None:
+            found.append(child)
+    return found
+
+
+def _manifest_toml(path: Path) -> list[dict[str, Any]]:
+    doc = _read_toml(path)
+    validate(doc, "manifest", path)
+    return list(doc["recordings"])
+
+
+def _manifest_csv(path: Path) -> list[dict[str, Any]]:
+    try:
+        with path.open(newline="", encoding="utf-8") as stream:
+            rows = list(csv.DictReader(stream))
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        msg = f"{path}: cannot be read as CSV ({err})"
+        raise ConfigError(msg) from None
+    entries = []
+    for row in rows:
+        entry: dict[str, Any] = {}
+        params: dict[str, Any] = {}
+        for key, value in row.items():
+            if key is None or value is None or value == "":
+                continue
+            if key in ("start", "end"):
+                entry[key] = _number(value, path, key)
+            elif key in MANIFEST_COLUMNS:
+                entry[key] = value
+            else:
+                params[key] = _scalar(value)
+        if params:
+            entry["params"] = params
+        entries.append(entry)
+    doc = {"recordings": entries}
+    validate(doc, "manifest", path)
+    return entries
+
+
+def _number(value: str, path: Path, key: str) -> float:
+    try:
+        return float(value)
+    except ValueError:
+        msg = f"{path}: column {key!r} value {value!r} is not a number of seconds"
+        raise ConfigError(msg) from None
+
+
+def _scalar(value: str) -> float | str:
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
+def _from_manifest(root: Path, entries: list[dict[str, Any]], where: Path) -> list[RecordingSpec]:
+    specs = []
+    for entry in entries:
+        path = Path(entry["file"])
+        path = path if path.is_absolute() else root / path
+        if not path.exists():
+            msg = f"{where}: recording {entry['file']!r} does not exist under {root}"
+            raise DatasetError(msg)
+        start, end = entry.get("start"), entry.get("end")
+        if start is not None and end is not None and end <= start:
+            msg = f"{where}: recording {entry['file']!r}: end {end} s is not after start {start} s"
+            raise ConfigError(msg)
+        specs.append(
+            RecordingSpec(
+                path=path,
+                source=entry["file"],
+                label=entry.get("label")
+                or (_label(root, path) if path.is_relative_to(root) else None),
+                split=entry.get("split"),
+                group=entry.get("group"),
+                start_s=start,
+                end_s=end,
+                params=dict(entry.get("params", {})),
+            )
+        )
+    return specs
+
+
+def content_sha256(path: Path, chunk: int = 2**22) -> str:
+    """SHA-256 of a file, or of a bag directory's files (names and bytes, in sorted order)."""
+    digest = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with file.open("rb") as stream:
+            while block := stream.read(chunk):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+def recording_id(sha256: str, spec: RecordingSpec) -> str:
+    """Stable id from content hash and labelled range (never from the path)."""
+    key = f"{sha256}|{spec.start_s}|{spec.end_s}"
+    return hashlib.sha256(key.encode()).hexdigest()[:16]

@@ -1,0 +1,68 @@
+"""sensor_msgs/PointCloud2 of any field layout → N×3 float32 points.
+
+The fields are read through a numpy structured dtype built from the message's own
+``fields`` (offsets, datatypes, ``is_bigendian``) with ``itemsize = point_step``, so
+padding inside a point is skipped; rows are cut at ``row_step`` so padding after a row is
+skipped too. Points with any non-finite coordinate (``is_dense = False`` clouds mark
+missing returns with NaN) are dropped and counted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrainctl.errors import MessageError
+
+# sensor_msgs/PointField datatype → numpy kind
+POINTFIELD_TYPES: dict[int, str] = {
+    1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8",
+}  # fmt: skip
+
+
+def cloud_points(msg: Any) -> tuple[NDArray[np.float32], int]:
+    """Return (finite points N×3 float32 in row-major order, number of points dropped)."""
+    fields = {str(f.name): f for f in msg.fields}
+    missing = [axis for axis in "xyz" if axis not in fields]
+    if missing:
+        names = ", ".join(fields) or "none"
+        msg_ = f"PointCloud2 has no {'/'.join(missing)} field (fields: {names})"
+        raise MessageError(msg_)
+    step, row_step = int(msg.point_step), int(msg.row_step)
+    height, width = int(msg.height), int(msg.width)
+    order = ">" if msg.is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for axis in "xyz":
+        field = fields[axis]
+        kind = POINTFIELD_TYPES.get(int(field.datatype))
+        if kind is None:
+            msg_ = f"PointCloud2 field {axis!r} has unknown datatype {field.datatype}"
+            raise MessageError(msg_)
+        size = np.dtype(kind).itemsize
+        if int(field.offset) + size > step:
+            msg_ = (
+                f"PointCloud2 field {axis!r} (offset {field.offset}, {size} bytes) lies "
+                f"outside point_step {step}"
+            )
+            raise MessageError(msg_)
+        names.append(axis)
+        formats.append(order + kind)
+        offsets.append(int(field.offset))
+    if row_step < width * step:
+        msg_ = f"PointCloud2 row_step {row_step} is smaller than width x point_step = {width * step}"
+        raise MessageError(msg_)
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    if data.size != height * row_step:
+        msg_ = (
+            f"PointCloud2 data has {data.size} bytes but height x row_step = "
+            f"{height} x {row_step} = {height * row_step}"
+        )
+        raise MessageError(msg_)
+    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
+    rows = np.ascontiguousarray(data.reshape(height, row_step)[:, : width * step])
+    structured = rows.reshape(-1).view(dtype)
+    points = np.stack([structured[a].astype(np.float32) for a in "xyz"], axis=1)
+    finite = np.isfinite(points).all(axis=1)
+    return np.ascontiguousarray(points[finite]), int((~finite).sum())

@@ -1,0 +1,249 @@
+"""Route each channel of a log to the handler that fills its modality's capture table.
+
+Topics map to modalities by message type; a topic named in ``terrainctl.toml`` /
+``--topic`` wins, and a modality so named takes only that topic. ``sensor_msgs/Image``
+topics become ``depth`` (16UC1 / 32FC1), ``confidence`` (a name containing
+"confidence") or ``rgb`` (any other encoding), decided on the topic's first message.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from terrainctl.errors import MessageError
+from terrainctl.io import messages as conv
+from terrainctl.io.bulk import LAYOUTS, decode_batch
+from terrainctl.io.decode import Decoder
+from terrainctl.io.pointcloud import cloud_points
+from terrainctl.io.sources import Channel, RawMessage
+from terrainctl.io.tables import TableWriter
+
+TYPE_MODALITY: dict[str, str] = {
+    "geometry_msgs/msg/WrenchStamped": "ft",
+    "geometry_msgs/msg/Wrench": "ft",
+    "sensor_msgs/msg/Imu": "imu",
+    "sensor_msgs/msg/JointState": "joints",
+    "sensor_msgs/msg/Image": "image",
+    "sensor_msgs/msg/CompressedImage": "rgb",
+    "sensor_msgs/msg/PointCloud2": "cloud",
+    "sensor_msgs/msg/CameraInfo": "camera_info",
+}
+TOPIC_MODALITIES = ("ft", "imu", "joints", "depth", "confidence", "cloud", "rgb", "camera_info")
+
+WriterFactory = Callable[[str], TableWriter]
+BULK_BATCH = 8192
+
+
+def _message_error(path: Path, raw: RawMessage, err: MessageError) -> MessageError:
+    text = (
+        f"{path}: topic {raw.channel.topic} ({raw.channel.msgtype}), message at log time "
+        f"{raw.log_time_ns} ns: {err}"
+    )
+    return MessageError(text)
+
+
+class Handler:
+    """Turns the raw messages of one channel into rows of one table."""
+
+    def __init__(self, path: Path, decoder: Decoder, writer: TableWriter) -> None:
+        self.path, self.decoder, self.writer = path, decoder, writer
+
+    def add(self, raw: RawMessage) -> None:
+        msg = self.decoder.decode(raw.channel, raw.data)
+        try:
+            row = self.convert(msg, raw)
+        except MessageError as err:
+            raise _message_error(self.path, raw, err) from None
+        if row is not None:
+            self.writer.add(row)
+
+    def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any] | None:
+        raise NotImplementedError  # pragma: no cover - every subclass overrides
+
+    def finish(self) -> list[str]:
+        """Flush what is buffered; return warnings."""
+        return []
+
+    def _keys(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
+        row = conv.header_fields(msg, raw.log_time_ns)
+        row["topic"], row["log_time_ns"] = raw.channel.topic, raw.log_time_ns
+        return row
+
+
+class RowHandler(Handler):
+    """One row per message through a converter from :mod:`terrainctl.io.messages`."""
+
+    def __init__(self, path: Path, decoder: Decoder, writer: TableWriter, func: Any) -> None:
+        super().__init__(path, decoder, writer)
+        self.func = func
+
+    def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
+        return self._keys(msg, raw) | self.func(msg)
+
+
+class CloudHandler(Handler):
+    def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
+        points, dropped = cloud_points(msg)
+        return self._keys(msg, raw) | {
+            "n_points": len(points),
+            "n_dropped": dropped,
+            "points": points,
+            "source_height": int(msg.height),
+            "source_width": int(msg.width),
+        }
+
+
+class RgbHandler(Handler):
+    def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
+        compressed = raw.channel.msgtype.endswith("CompressedImage")
+        pixels = conv.compressed_rgb(msg) if compressed else conv.rgb_pixels(msg)
+        return self._keys(msg, raw) | {
+            "height": pixels.shape[0],
+            "width": pixels.shape[1],
+            "rgb": pixels,
+            "source_encoding": str(msg.format if compressed else msg.encoding),
+        }
+
+
+class BulkHandler(Handler):
+    """WrenchStamped / Wrench / Imu decoded in batches with numpy (see :mod:`bulk`)."""
+
+    COLUMNS = {
+        "ft": ("fx", "fy", "fz", "tx", "ty", "tz"),
+        "imu": ("qx", "qy", "qz", "qw", "orientation_cov", "gx", "gy", "gz",
+                "angular_velocity_cov", "ax", "ay", "az", "linear_acceleration_cov"),
+    }  # fmt: skip
+    WIDTH = {"orientation_cov": 9, "angular_velocity_cov": 9, "linear_acceleration_cov": 9}
+
+    def __init__(
+        self, path: Path, decoder: Decoder, writer: TableWriter, modality: str, channel: Channel
+    ) -> None:
+        super().__init__(path, decoder, writer)
+        self.modality, self.channel = modality, channel
+        self.func = conv.wrench_row if modality == "ft" else conv.imu_row
+        self.datas: list[bytes] = []
+        self.times: list[int] = []
+
+    def add(self, raw: RawMessage) -> None:
+        self.datas.append(raw.data)
+        self.times.append(raw.log_time_ns)
+        if len(self.datas) >= BULK_BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.datas:
+            return
+        batch = decode_batch(self.datas, self.channel.msgtype, self.channel.encoding)
+        if batch is None:
+            for data, t in zip(self.datas, self.times, strict=True):
+                Handler.add(self, RawMessage(self.channel, t, data))
+        else:
+            n = len(self.datas)
+            log_times = np.asarray(self.times, dtype=np.int64)
+            columns: dict[str, Any] = {
+                "topic": [self.channel.topic] * n,
+                "log_time_ns": log_times,
+                "t_ns": batch.stamp_ns if batch.stamp_ns is not None else log_times,
+                "frame_id": batch.frame_id or [""] * n,
+            }
+            col = 0
+            for name in self.COLUMNS[self.modality]:
+                width = self.WIDTH.get(name, 1)
+                block = batch.values[:, col : col + width]
+                columns[name] = block if width > 1 else block[:, 0]
+                col += width
+            self.writer.add_columns(columns, n)
+        self.datas, self.times = [], []
+
+    def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
+        return self._keys(msg, raw) | self.func(msg)
+
+    def finish(self) -> list[str]:
+        self.flush()
+        return []
+
+
+class DepthPairer:
+    """Joins depth frames with confidence maps of the same header stamp.
+
+    At most ``window`` unmatched frames wait on either side (memory stays bounded); a depth
+    frame that waits longer is written without confidence, and every such case is counted.
+    """
+
+    def __init__(self, writer: TableWriter, window: int = 64) -> None:
+        self.writer, self.window = writer, window
+        self.depth: dict[int, dict[str, Any]] = {}
+        self.conf: dict[int, Any] = {}
+        self.unpaired_depth = self.unpaired_conf = 0
+
+    def add_depth(self, row: dict[str, Any]) -> None:
+        conf = self.conf.pop(row["t_ns"], None)
+        if conf is not None:
+            self._emit(row, conf)
+            return
+        self.depth[row["t_ns"]] = row
+        if len(self.depth) > self.window:
+            self._emit(self.depth.pop(next(iter(self.depth))), None)
+
+    def add_confidence(self, t_ns: int, conf: Any) -> None:
+        row = self.depth.pop(t_ns, None)
+        if row is not None:
+            self._emit(row, conf)
+            return
+        self.conf[t_ns] = conf
+        if len(self.conf) > self.window:
+            self.conf.pop(next(iter(self.conf)))
+            self.unpaired_conf += 1
+
+    def _emit(self, row: dict[str, Any], conf: Any) -> None:
+        if conf is None:
+            self.unpaired_depth += 1
+            row |= {"confidence": None, "confidence_dtype": None}
+        else:
+            if conf.shape != row["depth"].shape:
+                msg = (
+                    f"confidence map {conf.shape[1]}x{conf.shape[0]} does not match depth frame "
+                    f"{row['width']}x{row['height']} at stamp {row['t_ns']} ns"
+                )
+                raise MessageError(msg)
+            row |= {"confidence": conf, "confidence_dtype": conf.dtype.str}
+        self.writer.add(row)
+
+    def finish(self, has_confidence: bool) -> list[str]:
+        for row in list(self.depth.values()):
+            self._emit(row, None)
+        self.unpaired_conf += len(self.conf)
+        self.depth, self.conf = {}, {}
+        warnings = []
+        if has_confidence and self.unpaired_depth:
+            warnings.append(f"{self.unpaired_depth} depth frames have no confidence map")
+        if self.unpaired_conf:
+            warnings.append(f"{self.unpaired_conf} confidence maps match no depth frame")
+        return warnings
+
+
+class DepthHandler(Handler):
+    def __init__(self, path: Path, decoder: Decoder, pairer: DepthPairer) -> None:
+        super().__init__(path, decoder, pairer.writer)
+        self.pairer = pairer
+
+    def convert(self, msg: Any, raw: RawMessage) -> None:
+        depth = conv.depth_metres(msg)
+        self.pairer.add_depth(
+            self._keys(msg, raw)
+            | {"height": depth.shape[0], "width": depth.shape[1], "depth": depth,
+               "source_encoding": str(msg.encoding)}  # fmt: skip
+        )
+
+
+class ConfidenceHandler(Handler):
+    def __init__(self, path: Path, decoder: Decoder, pairer: DepthPairer) -> None:
+        super().__init__(path, decoder, pairer.writer)
+        self.pairer = pairer
+
+    def convert(self, msg: Any, raw: RawMessage) -> None:
+        self.pairer.add_confidence(conv.stamp_ns(msg), conv.image_pixels(msg))

@@ -1,0 +1,328 @@
+"""Raw message sources: one reader per container, yielding undecoded messages.
+
+Every reader is a context manager whose :meth:`messages` yields :class:`RawMessage` records
+in file order; decoding is a separate step (:mod:`terrainctl.io.decode`). After the
+messages are exhausted, :attr:`index_counts` holds the per-topic counts the container's own
+index or metadata claims, so the caller can prove nothing was dropped.
+
+Library exceptions (rosbags, mcap, sqlite3, compression codecs) are caught here, at the
+boundary, and re-raised as :class:`~terrainctl.errors.ReaderError` naming the file.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Protocol, Self
+
+import yaml
+
+from terrainctl.errors import ReaderError
+from terrainctl.io.formats import Format, detect_format
+
+
+def normalize_msgtype(name: str) -> str:
+    """``sensor_msgs/Imu`` → ``sensor_msgs/msg/Imu``; ROS2 names pass unchanged."""
+    parts = name.split("/")
+    if len(parts) == 2:
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One topic connection of a container.
+
+    ``encoding`` is the message serialization (``cdr``, ``ros1``, ``json``, ...);
+    ``msgdef`` the type definition stored in the file (``""`` when it stores none) in
+    ``msgdef_format`` (``msg``, ``idl``, ``jsonschema`` or ``""``).
+    """
+
+    id: int
+    topic: str
+    msgtype: str
+    encoding: str
+    msgdef: str = ""
+    msgdef_format: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    """One undecoded message: its channel, log time (int ns) and serialized bytes."""
+
+    channel: Channel
+    log_time_ns: int
+    data: bytes
+    publish_time_ns: int = 0
+    sequence: int = 0
+
+
+class Source(Protocol):
+    """What every container reader offers."""
+
+    path: Path
+    format: Format
+    index_counts: dict[str, int] | None
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def messages(self) -> Iterator[RawMessage]: ...
+
+
+class _Base:
+    """Shared context-manager plumbing; subclasses implement ``_messages``."""
+
+    format: Format
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.index_counts: dict[str, int] | None = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        return None
+
+    def messages(self) -> Iterator[RawMessage]:
+        """Yield every message in file order; library errors become ReaderError."""
+        try:
+            yield from self._messages()
+        except ReaderError:
+            raise
+        except Exception as err:  # noqa: BLE001 - third-party readers raise anything
+            raise ReaderError(_describe(self.path, err)) from err
+
+    def _messages(self) -> Iterator[RawMessage]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def _describe(path: Path, err: BaseException) -> str:
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return (
+        f"{path}: cannot be read, the file looks truncated or corrupt "
+        f"({type(err).__name__}: {text}); re-copy or re-record it"
+    )
+
+
+class Ros1Source(_Base):
+    """ROS1 ``.bag`` (uncompressed, bz2 or lz4 chunks, unsorted chunks) via rosbags."""
+
+    format = Format.ROS1
+
+    def _messages(self) -> Iterator[RawMessage]:
+        from rosbags.rosbag1 import Reader
+
+        with Reader(self.path) as reader:
+            channels: dict[int, Channel] = {}
+            counts: dict[str, int] = {}
+            for conn in reader.connections:
+                channels[conn.id] = Channel(
+                    id=conn.id,
+                    topic=conn.topic,
+                    msgtype=normalize_msgtype(conn.msgtype),
+                    encoding="ros1",
+                    msgdef=conn.msgdef.data,
+                    msgdef_format="msg" if conn.msgdef.data else "",
+                )
+                counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+            self.index_counts = counts
+            for conn, timestamp, data in reader.messages():
+                yield RawMessage(channels[conn.id], int(timestamp), bytes(data))
+
+
+class McapSource(_Base):
+    """Any MCAP file, read sequentially so every conformance layout variant works.
+
+    The non-seeking stream reader is used on purpose: mcap's seeking reader fails on
+    chunk indexes without repeated schemas/channels. Counts come from the Statistics
+    record when the file has one.
+    """
+
+    format = Format.MCAP
+
+    def _messages(self) -> Iterator[RawMessage]:
+        from mcap import records
+        from mcap.stream_reader import StreamReader
+
+        schemas: dict[int, records.Schema] = {}
+        channels: dict[int, Channel] = {}
+        with self.path.open("rb") as stream:
+            reader = StreamReader(stream, validate_crcs=True, record_size_limit=2**31)
+            for record in reader.records:
+                if isinstance(record, records.Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        msg = (
+                            f"{self.path}: message on channel {record.channel_id} before that "
+                            "channel is defined; the file is malformed"
+                        )
+                        raise ReaderError(msg)
+                    yield RawMessage(
+                        channel,
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
+                        record.sequence,
+                    )
+                elif isinstance(record, records.Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, records.Channel):
+                    channels[record.id] = _mcap_channel(record, schemas.get(record.schema_id))
+                elif isinstance(record, records.Statistics):
+                    counts: dict[str, int] = {}
+                    for cid, count in record.channel_message_counts.items():
+                        topic = channels[cid].topic if cid in channels else f"<channel {cid}>"
+                        counts[topic] = counts.get(topic, 0) + count
+                    self.index_counts = counts
+
+
+_MCAP_SCHEMA_FORMAT = {"ros1msg": "msg", "ros2msg": "msg", "ros2idl": "idl", "jsonschema": "jsonschema"}
+
+
+def _mcap_channel(record: Any, schema: Any) -> Channel:
+    name = schema.name if schema is not None else ""
+    encoding = schema.encoding if schema is not None else ""
+    data = schema.data if schema is not None else b""
+    fmt = _MCAP_SCHEMA_FORMAT.get(encoding, "")
+    return Channel(
+        id=record.id,
+        topic=record.topic,
+        msgtype=normalize_msgtype(name),
+        encoding=record.message_encoding,
+        msgdef=data.decode("utf-8", errors="replace") if fmt else "",
+        msgdef_format=fmt,
+    )
+
+
+class Sqlite3Source(_Base):
+    """A rosbag2 sqlite3 storage file (``.db3``), read with SQL directly.
+
+    Reading the storage file itself, not the bag directory, is deliberate: rosbags'
+    directory reader drops every message when the QoS strings in ``metadata.yaml`` and the
+    storage differ (rosbag2's own ``talker`` test bag).
+    """
+
+    format = Format.SQLITE3
+
+    def _messages(self) -> Iterator[RawMessage]:
+        uri = f"file:{self.path.resolve()}?mode=ro&immutable=1"
+        conn = sqlite3.connect(uri, uri=True)
+        try:
+            tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master")}
+            if not {"topics", "messages"} <= tables:
+                msg = f"{self.path}: SQLite file without rosbag2 'topics'/'messages' tables"
+                raise ReaderError(msg)
+            definitions = _sqlite_definitions(conn, tables)
+            channels: dict[int, Channel] = {}
+            for tid, name, typ, fmt in conn.execute(
+                "SELECT id, name, type, serialization_format FROM topics"
+            ):
+                msgtype = normalize_msgtype(typ)
+                text, dfmt = definitions.get(typ, definitions.get(msgtype, ("", "")))
+                channels[tid] = Channel(tid, name, msgtype, fmt, text, dfmt)
+            counts: dict[str, int] = {}
+            for tid, count in conn.execute(
+                "SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"
+            ):
+                topic = channels[tid].topic if tid in channels else f"<topic id {tid}>"
+                counts[topic] = counts.get(topic, 0) + count
+            self.index_counts = counts
+            rows = conn.execute(
+                "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id"
+            )
+            for tid, timestamp, data in rows:
+                channel = channels.get(tid)
+                if channel is None:
+                    msg = f"{self.path}: message refers to topic id {tid}, absent from 'topics'"
+                    raise ReaderError(msg)
+                yield RawMessage(channel, int(timestamp), bytes(data))
+        finally:
+            conn.close()
+
+
+def _sqlite_definitions(conn: sqlite3.Connection, tables: set[str]) -> dict[str, tuple[str, str]]:
+    """Type definitions stored in newer rosbag2 sqlite3 files, keyed by type name."""
+    if "message_definitions" not in tables:
+        return {}
+    out: dict[str, tuple[str, str]] = {}
+    query = "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+    for typ, encoding, text in conn.execute(query):
+        fmt = {"ros2msg": "msg", "ros2idl": "idl"}.get(encoding, "")
+        if fmt and text:
+            out[typ] = (text, fmt)
+    return out
+
+
+class Ros2DirSource(_Base):
+    """A rosbag2 bag directory: ``metadata.yaml`` plus one or more storage files.
+
+    Each storage file is read directly (see :class:`Sqlite3Source`); the per-topic counts
+    of ``metadata.yaml`` are the index the caller checks against.
+    """
+
+    format = Format.ROS2_DIR
+
+    def _messages(self) -> Iterator[RawMessage]:
+        info = _read_metadata(self.path)
+        if info.get("compression_mode") or info.get("compression_format"):
+            msg = (
+                f"{self.path}: compressed rosbag2 ({info.get('compression_mode')} mode, "
+                f"{info.get('compression_format')}) is not supported; "
+                "run `ros2 bag decompress` first"
+            )
+            raise ReaderError(msg)
+        counts: dict[str, int] = {}
+        for entry in info.get("topics_with_message_count") or []:
+            topic = entry["topic_metadata"]["name"]
+            counts[topic] = counts.get(topic, 0) + int(entry.get("message_count", 0))
+        self.index_counts = counts
+        for rel in info.get("relative_file_paths") or []:
+            storage = self.path / rel
+            if not storage.is_file():
+                msg = f"{self.path}: metadata.yaml lists storage file {rel!r}, which is missing"
+                raise ReaderError(msg)
+            reader = open_source(storage)
+            with reader:
+                yield from reader.messages()
+
+
+def _read_metadata(path: Path) -> dict[str, Any]:
+    try:
+        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        info = doc["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as err:
+        msg = f"{path}/metadata.yaml: not a rosbag2 metadata file ({type(err).__name__}: {err})"
+        raise ReaderError(msg) from None
+    if not isinstance(info, dict):
+        msg = f"{path}/metadata.yaml: 'rosbag2_bagfile_information' is not a mapping"
+        raise ReaderError(msg)
+    return info
+
+
+READERS: dict[Format, type[_Base]] = {
+    Format.ROS1: Ros1Source,
+    Format.MCAP: McapSource,
+    Format.SQLITE3: Sqlite3Source,
+    Format.ROS2_DIR: Ros2DirSource,
+}
+
+
+def open_source(path: Path, fmt: Format | None = None) -> _Base:
+    """Return the reader for the log at ``path`` (format detected from content if not given)."""
+    fmt = fmt or detect_format(path)
+    try:
+        return READERS[fmt](path)
+    except KeyError:
+        msg = f"{path}: {fmt} is a table, not a message log"
+        raise ReaderError(msg) from None

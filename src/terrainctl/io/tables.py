@@ -1,0 +1,256 @@
+"""Canonical capture tables: their Arrow schemas, a streaming atomic writer, array access.
+
+One Parquet file per (modality, recording): ``CAPTURES/<modality>/<recording_id>.parquet``;
+the files of one modality read together as one table (``pyarrow.dataset`` or
+:func:`read_modality`). Row groups are flushed as messages arrive, so memory stays bounded
+whatever the log size; a file appears under its final name only when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from numpy.typing import NDArray
+
+from terrainctl import __version__
+from terrainctl.errors import OutputError
+
+F64 = pa.float64()
+F64_LIST = pa.list_(pa.float64())
+
+KEY_FIELDS = [
+    pa.field("recording_id", pa.string(), nullable=False),
+    pa.field("label", pa.string()),
+    pa.field("split", pa.string()),
+    pa.field("group", pa.string()),
+    pa.field("topic", pa.string(), nullable=False),
+    pa.field("t_ns", pa.int64(), nullable=False),
+    pa.field("log_time_ns", pa.int64(), nullable=False),
+    pa.field("frame_id", pa.string()),
+]
+
+MODALITY_FIELDS: dict[str, list[pa.Field]] = {
+    "ft": [pa.field(n, F64) for n in ("fx", "fy", "fz", "tx", "ty", "tz")],
+    "imu": [pa.field(n, F64) for n in ("qx", "qy", "qz", "qw", "gx", "gy", "gz", "ax", "ay", "az")]
+    + [
+        pa.field(n, F64_LIST)
+        for n in ("orientation_cov", "angular_velocity_cov", "linear_acceleration_cov")
+    ],
+    "joints": [
+        pa.field("name", pa.list_(pa.string())),
+        pa.field("position", F64_LIST),
+        pa.field("velocity", F64_LIST),
+        pa.field("effort", F64_LIST),
+    ],
+    "depth": [
+        pa.field("height", pa.int32()),
+        pa.field("width", pa.int32()),
+        pa.field("depth", pa.large_binary()),
+        pa.field("confidence", pa.large_binary()),
+        pa.field("confidence_dtype", pa.string()),
+        pa.field("source_encoding", pa.string()),
+    ],
+    "cloud": [
+        pa.field("n_points", pa.int32()),
+        pa.field("n_dropped", pa.int32()),
+        pa.field("points", pa.large_binary()),
+        pa.field("source_height", pa.int32()),
+        pa.field("source_width", pa.int32()),
+    ],
+    "rgb": [
+        pa.field("height", pa.int32()),
+        pa.field("width", pa.int32()),
+        pa.field("rgb", pa.large_binary()),
+        pa.field("source_encoding", pa.string()),
+    ],
+    "camera_info": [
+        pa.field("height", pa.int32()),
+        pa.field("width", pa.int32()),
+        pa.field("distortion_model", pa.string()),
+        pa.field("d", F64_LIST),
+        pa.field("k", F64_LIST),
+        pa.field("r", F64_LIST),
+        pa.field("p", F64_LIST),
+    ],
+}
+MODALITIES = tuple(MODALITY_FIELDS)
+
+# How to turn a binary column back into an array: (dtype, shape as column names / ints).
+ARRAY_COLUMNS: dict[str, dict[str, tuple[str, tuple[str | int, ...]]]] = {
+    "depth": {"depth": ("<f4", ("height", "width"))},
+    "cloud": {"points": ("<f4", ("n_points", 3))},
+    "rgb": {"rgb": ("|u1", ("height", "width", 3))},
+}
+
+
+def modality_schema(modality: str) -> pa.Schema:
+    """Arrow schema of a modality's capture table, with its layout in the metadata."""
+    meta = {
+        "terrainctl.modality": modality,
+        "terrainctl.version": __version__,
+        "terrainctl.arrays": json.dumps(ARRAY_COLUMNS.get(modality, {})),
+        "terrainctl.units": json.dumps(
+            {"t_ns": "ns", "fx": "N", "tx": "N m", "ax": "m/s^2", "gx": "rad/s", "depth": "m"}
+        ),
+    }
+    return pa.schema(KEY_FIELDS + MODALITY_FIELDS[modality], metadata=meta)
+
+
+def row_array(row: dict[str, Any], column: str, modality: str) -> NDArray[Any]:
+    """The numpy array stored in ``row[column]`` of a ``modality`` table (no decoding)."""
+    dtype, shape = ARRAY_COLUMNS[modality][column]
+    if column == "confidence":
+        dtype, shape = row["confidence_dtype"], ("height", "width")
+    dims = tuple(int(row[d]) if isinstance(d, str) else d for d in shape)
+    return np.frombuffer(row[column], dtype=np.dtype(dtype)).reshape(dims)
+
+
+def confidence_array(row: dict[str, Any]) -> NDArray[Any] | None:
+    """The confidence map of a depth row, or None when the frame had none."""
+    if row.get("confidence") is None:
+        return None
+    return np.frombuffer(row["confidence"], dtype=np.dtype(row["confidence_dtype"])).reshape(
+        int(row["height"]), int(row["width"])
+    )
+
+
+def atomic_path(final: Path) -> Path:
+    """The temporary sibling a file is written to before being renamed to ``final``."""
+    return final.with_name(f".{final.name}.tmp-{os.getpid()}")
+
+
+class TableWriter:
+    """Streams rows of one modality into ``final`` (temp file + rename on :meth:`commit`).
+
+    ``constants`` are the recording columns every row shares (recording_id, label, split,
+    group). Row groups are flushed every ``rows_per_group`` rows or ``max_bytes`` of
+    buffered binary payload.
+    """
+
+    def __init__(
+        self,
+        final: Path,
+        modality: str,
+        constants: dict[str, str | None],
+        *,
+        rows_per_group: int = 65_536,
+        max_bytes: int = 64 * 2**20,
+    ) -> None:
+        self.final = final
+        self.schema = modality_schema(modality)
+        self.constants = constants
+        self.rows_per_group = rows_per_group
+        self.max_bytes = max_bytes
+        self.rows = 0
+        self._tmp = atomic_path(final)
+        self._columns: dict[str, list[Any]] = {n: [] for n in self.schema.names}
+        self._own = [n for n in self.schema.names if n not in constants]
+        self._buffered = self._bytes = 0
+        self._writer: pq.ParquetWriter | None = None
+
+    def add(self, row: dict[str, Any]) -> None:
+        """Append one row (every non-constant column must be present)."""
+        columns = self._columns
+        for name in self._own:
+            value = row[name]
+            if isinstance(value, np.ndarray):
+                value = value.tobytes()
+                self._bytes += len(value)
+            columns[name].append(value)
+        self._buffered += 1
+        if self._buffered >= self.rows_per_group or self._bytes >= self.max_bytes:
+            self.flush()
+
+    def add_columns(self, columns: dict[str, Any], n: int) -> None:
+        """Append ``n`` rows given as whole columns (numpy arrays or lists)."""
+        if self._buffered:
+            self.flush()
+        arrays = []
+        for field in self.schema:
+            if field.name in self.constants:
+                arrays.append(pa.array([self.constants[field.name]] * n, field.type))
+            else:
+                arrays.append(_column_array(columns[field.name], field.type))
+        self._write(pa.Table.from_arrays(arrays, schema=self.schema))
+        self.rows += n
+
+    def flush(self) -> None:
+        """Write the buffered rows as one row group."""
+        n = self._buffered
+        if not n:
+            return
+        arrays = []
+        for field in self.schema:
+            if field.name in self.constants:
+                values: list[Any] = [self.constants[field.name]] * n
+            else:
+                values = self._columns[field.name]
+            arrays.append(pa.array(values, field.type))
+        self._write(pa.Table.from_arrays(arrays, schema=self.schema))
+        self.rows += n
+        self._columns = {name: [] for name in self.schema.names}
+        self._buffered = self._bytes = 0
+
+    def _write(self, table: pa.Table) -> None:
+        if self._writer is None:
+            self.final.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = pq.ParquetWriter(
+                self._tmp, self.schema, compression="zstd", compression_level=1
+            )
+        self._writer.write_table(table, row_group_size=max(len(table), 1))
+
+    def commit(self) -> None:
+        """Flush, close and move the file to its final name."""
+        self.flush()
+        if self._writer is None:
+            self._write(self.schema.empty_table())
+        assert self._writer is not None
+        self._writer.close()
+        try:
+            os.replace(self._tmp, self.final)
+        except OSError as err:
+            msg = f"{self.final}: cannot be written ({err.strerror})"
+            raise OutputError(msg) from None
+
+    def abort(self) -> None:
+        """Close and delete the temporary file; nothing appears under the final name."""
+        if self._writer is not None:
+            self._writer.close()
+        self._tmp.unlink(missing_ok=True)
+
+
+def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
+    """Arrow array from a list or numpy column; a 2-D array fills a list column row by row."""
+    if isinstance(values, pa.Array | pa.ChunkedArray):
+        return values
+    if isinstance(values, np.ndarray) and values.ndim == 2:
+        offsets = np.arange(0, values.size + 1, max(values.shape[1], 1), dtype=np.int32)
+        return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values.ravel(), pa.float64()))
+    return pa.array(values, typ)
+
+
+def write_table_atomic(table: pa.Table, final: Path) -> None:
+    """Write a whole table to ``final`` via a temporary file and rename."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = atomic_path(final)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, final)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{final}: cannot be written ({err.strerror})"
+        raise OutputError(msg) from None
+
+
+def read_modality(captures: Path, modality: str) -> pa.Table:
+    """Every recording's rows of one modality as one table (empty if none)."""
+    files = sorted((captures / modality).glob("*.parquet"))
+    if not files:
+        return modality_schema(modality).empty_table()
+    return pa.concat_tables([pq.read_table(f) for f in files])
