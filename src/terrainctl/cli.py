@@ -68,18 +68,28 @@ class _RichProgress:
 
 
 def _summary_table(summary: Any) -> Table:
-    table = Table(title=f"ingest → {summary.captures}", show_lines=False)
-    for column in ("recording", "label", "format", "status", "messages", "tables", "duration"):
-        table.add_column(column, justify="right" if column in {"messages", "duration"} else "left")
+    table = Table(title=f"ingest → {summary.captures}", title_justify="left")
+    table.add_column("recording", overflow="fold")
+    table.add_column("label")
+    table.add_column("format")
+    table.add_column("status")
+    table.add_column("msgs", justify="right")
+    table.add_column("rows per table", overflow="fold")
+    table.add_column("span", justify="right")
     for row in summary.recordings:
         status = summary.status.get(row["recording_id"], "failed")
-        tables = ", ".join(f"{m} {n}" for m, n in (row["tables"] or []))
-        duration = f"{row['duration_s']:.2f} s" if row["duration_s"] is not None else ""
-        style = {"failed": "red", "skipped": "dim"}.get(status, "")
+        tables = " ".join(f"{m}:{n}" for m, n in (row["tables"] or []))
+        span = f"{row['duration_s']:.1f}s" if row["duration_s"] is not None else ""
         table.add_row(
-            row["source"], row["label"] or "", row["format"], status,
-            str(row["n_messages"]), tables or "-", duration, style=style,
-        )  # fmt: skip
+            row["source"],
+            row["label"] or "",
+            row["format"],
+            status,
+            str(row["n_messages"]),
+            tables or "-",
+            span,
+            style={"failed": "red", "skipped": "dim"}.get(status, ""),
+        )
     return table
 
 
@@ -97,7 +107,10 @@ def _json_summary(summary: Any) -> dict[str, Any]:
 @app.command()
 def ingest(
     dataset: Annotated[
-        Path, typer.Argument(help="Dataset directory (DATASET/<label>/<logs> or a manifest), or one log.")
+        Path,
+        typer.Argument(
+            help="Dataset directory (DATASET/<label>/<logs> or a manifest), or one log."
+        ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Captures directory to write.")],
     topic: Annotated[
@@ -110,7 +123,9 @@ def ingest(
     force: Annotated[
         bool, typer.Option("--force", help="Redo recordings whose source hash is unchanged.")
     ] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
+    ] = False,
 ) -> None:
     """Read ROS1 bags, ROS2 bags (sqlite3 / MCAP), raw MCAP and Parquet into canonical tables.
 
@@ -133,10 +148,8 @@ def ingest(
         sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")
     else:
         out.print(_summary_table(summary))
-        counts = summary.counts()
-        out.print(
-            f"{counts['ingested']} ingested, {counts['skipped']} unchanged, {counts['failed']} failed"
-        )
+        n = summary.counts()
+        out.print(f"{n['ingested']} ingested, {n['skipped']} unchanged, {n['failed']} failed")
     for row in summary.failed:
         err.print(f"[red]error:[/red] {row['error']}", highlight=False, soft_wrap=True)
     if summary.failed:

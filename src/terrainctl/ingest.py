@@ -173,7 +173,9 @@ def _capture(
 
     def open_writer(modality: str) -> TableWriter:
         if modality not in writers:
-            writers[modality] = TableWriter(_table_path(captures, modality, rid), modality, constants)
+            writers[modality] = TableWriter(
+                _table_path(captures, modality, rid), modality, constants
+            )
         return writers[modality]
 
     try:

@@ -40,7 +40,8 @@ class Batch(NamedTuple):
 
 def _gather_u32(buf: NDArray[np.uint8], pos: NDArray[np.int64]) -> NDArray[np.int64]:
     idx = pos[:, None] + np.arange(4)
-    return buf[idx].copy().view("<u4")[:, 0].astype(np.int64)
+    words: NDArray[np.uint32] = buf[idx].copy().view("<u4")[:, 0]
+    return words.astype(np.int64)
 
 
 def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | None:
@@ -53,10 +54,11 @@ def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | Non
     np.cumsum(lengths[:-1], out=starts[1:])
     buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
     base = starts + (4 if encoding == "cdr" else 0)
-    if encoding == "cdr":
-        # byte 1 of the encapsulation header is 1 for little-endian CDR
-        if lengths.min() < 4 or np.any(buf[starts + 1] != 1) or np.any(buf[starts] != 0):
-            return None
+    # bytes 0-1 of the CDR encapsulation header are 00 01 for little-endian CDR
+    if encoding == "cdr" and (
+        lengths.min() < 4 or np.any(buf[starts] != 0) or np.any(buf[starts + 1] != 1)
+    ):
+        return None
     stamp_ns: NDArray[np.int64] | None = None
     frame_ids: list[str] = []
     if has_header:

@@ -114,7 +114,9 @@ def parse_topic_overrides(values: list[str], modalities: tuple[str, ...]) -> dic
             msg = f"--topic {value!r}: expected MODALITY=TOPIC, e.g. ft=/foot/ft"
             raise ConfigError(msg)
         if modality not in modalities:
-            msg = f"--topic {value!r}: unknown modality {modality!r} (one of {', '.join(modalities)})"
+            msg = (
+                f"--topic {value!r}: unknown modality {modality!r} (one of {', '.join(modalities)})"
+            )
             raise ConfigError(msg)
         out[modality] = topic
     return out

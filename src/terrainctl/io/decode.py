@@ -72,7 +72,7 @@ class Decoder:
             return func(data)
         except MessageError:
             raise
-        except Exception as err:  # noqa: BLE001 - serde raises assorted errors
+        except Exception as err:
             msg = (
                 f"{self.path}: topic {channel.topic} ({channel.msgtype}): message cannot be "
                 f"decoded ({type(err).__name__}: {err}); the file is corrupt or its type "
@@ -98,7 +98,7 @@ class Decoder:
         if channel.msgdef and channel.msgdef_format in {"msg", "idl"}:
             try:
                 store = _file_typestore(channel.msgtype, channel.msgdef, channel.msgdef_format)
-            except Exception as err:  # noqa: BLE001 - the typesys parser raises assorted errors
+            except Exception as err:
                 msg = (
                     f"{self.path}: topic {channel.topic}: the stored definition of "
                     f"{channel.msgtype} cannot be parsed ({type(err).__name__})"

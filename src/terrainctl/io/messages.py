@@ -81,7 +81,8 @@ def camera_info_row(msg: Any) -> Row:
         value = getattr(msg, name, None)
         if value is None:
             value = getattr(msg, name.upper())
-        return _array(value).tolist()
+        values: list[float] = _array(value).tolist()
+        return values
 
     return {
         "height": int(msg.height),

@@ -87,7 +87,9 @@ def capture_parquet(
             if n == 0:
                 continue
             start, end = pc.min(t).as_py(), pc.max(t).as_py()
-            result.t_start_ns = start if result.t_start_ns is None else min(start, result.t_start_ns)
+            result.t_start_ns = (
+                start if result.t_start_ns is None else min(start, result.t_start_ns)
+            )
             result.t_end_ns = end if result.t_end_ns is None else max(end, result.t_end_ns)
             columns = {"topic": [topic] * n, "t_ns": t, "frame_id": [""] * n}
             columns["log_time_ns"] = table["log_time_ns"] if "log_time_ns" in names else t

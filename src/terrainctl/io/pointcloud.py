@@ -27,13 +27,15 @@ def cloud_points(msg: Any) -> tuple[NDArray[np.float32], int]:
     fields = {str(f.name): f for f in msg.fields}
     missing = [axis for axis in "xyz" if axis not in fields]
     if missing:
-        names = ", ".join(fields) or "none"
-        msg_ = f"PointCloud2 has no {'/'.join(missing)} field (fields: {names})"
+        have = ", ".join(fields) or "none"
+        msg_ = f"PointCloud2 has no {'/'.join(missing)} field (fields: {have})"
         raise MessageError(msg_)
     step, row_step = int(msg.point_step), int(msg.row_step)
     height, width = int(msg.height), int(msg.width)
     order = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
+    names: list[str] = []
+    formats: list[str] = []
+    offsets: list[int] = []
     for axis in "xyz":
         field = fields[axis]
         kind = POINTFIELD_TYPES.get(int(field.datatype))
@@ -51,7 +53,9 @@ def cloud_points(msg: Any) -> tuple[NDArray[np.float32], int]:
         formats.append(order + kind)
         offsets.append(int(field.offset))
     if row_step < width * step:
-        msg_ = f"PointCloud2 row_step {row_step} is smaller than width x point_step = {width * step}"
+        msg_ = (
+            f"PointCloud2 row_step {row_step} is smaller than width x point_step = {width * step}"
+        )
         raise MessageError(msg_)
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     if data.size != height * row_step:

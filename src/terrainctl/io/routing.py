@@ -10,13 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from terrainctl.errors import MessageError
 from terrainctl.io import messages as conv
-from terrainctl.io.bulk import LAYOUTS, decode_batch
+from terrainctl.io.bulk import decode_batch
 from terrainctl.io.decode import Decoder
 from terrainctl.io.pointcloud import cloud_points
 from terrainctl.io.sources import Channel, RawMessage
@@ -82,7 +82,8 @@ class RowHandler(Handler):
         self.func = func
 
     def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
-        return self._keys(msg, raw) | self.func(msg)
+        row: dict[str, Any] = self.func(msg)
+        return self._keys(msg, raw) | row
 
 
 class CloudHandler(Handler):
@@ -112,12 +113,16 @@ class RgbHandler(Handler):
 class BulkHandler(Handler):
     """WrenchStamped / Wrench / Imu decoded in batches with numpy (see :mod:`bulk`)."""
 
-    COLUMNS = {
+    COLUMNS: ClassVar[dict[str, tuple[str, ...]]] = {
         "ft": ("fx", "fy", "fz", "tx", "ty", "tz"),
         "imu": ("qx", "qy", "qz", "qw", "orientation_cov", "gx", "gy", "gz",
                 "angular_velocity_cov", "ax", "ay", "az", "linear_acceleration_cov"),
     }  # fmt: skip
-    WIDTH = {"orientation_cov": 9, "angular_velocity_cov": 9, "linear_acceleration_cov": 9}
+    WIDTH: ClassVar[dict[str, int]] = {
+        "orientation_cov": 9,
+        "angular_velocity_cov": 9,
+        "linear_acceleration_cov": 9,
+    }
 
     def __init__(
         self, path: Path, decoder: Decoder, writer: TableWriter, modality: str, channel: Channel
@@ -235,8 +240,12 @@ class DepthHandler(Handler):
         depth = conv.depth_metres(msg)
         self.pairer.add_depth(
             self._keys(msg, raw)
-            | {"height": depth.shape[0], "width": depth.shape[1], "depth": depth,
-               "source_encoding": str(msg.encoding)}  # fmt: skip
+            | {
+                "height": depth.shape[0],
+                "width": depth.shape[1],
+                "depth": depth,
+                "source_encoding": str(msg.encoding),
+            }
         )
 
 

@@ -100,7 +100,7 @@ class _Base:
             yield from self._messages()
         except ReaderError:
             raise
-        except Exception as err:  # noqa: BLE001 - third-party readers raise anything
+        except Exception as err:
             raise ReaderError(_describe(self.path, err)) from err
 
     def _messages(self) -> Iterator[RawMessage]:  # pragma: no cover - abstract
@@ -187,7 +187,12 @@ class McapSource(_Base):
                     self.index_counts = counts
 
 
-_MCAP_SCHEMA_FORMAT = {"ros1msg": "msg", "ros2msg": "msg", "ros2idl": "idl", "jsonschema": "jsonschema"}
+_MCAP_SCHEMA_FORMAT = {
+    "ros1msg": "msg",
+    "ros2msg": "msg",
+    "ros2idl": "idl",
+    "jsonschema": "jsonschema",
+}
 
 
 def _mcap_channel(record: Any, schema: Any) -> Channel:

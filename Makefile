@@ -1,0 +1,38 @@
+# Two commands for a newcomer: `make demo` and `make test`. Both set themselves up.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+
+.PHONY: demo test lint fixtures bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	rm -f $(VENV)/.installed-*
+	touch $(STAMP)
+
+## demo: ingest the shipped fixture dataset and print the summary
+demo: $(STAMP)
+	$(BIN)/terrainctl ingest fixtures/dataset -o demo-out/captures --force
+
+## test: lint, type-check, and run every test (the real-file corpus too when ../shared/realbags exists)
+test: $(STAMP) lint
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks fixtures
+	$(BIN)/ruff format --check src tests benchmarks fixtures
+	$(BIN)/mypy
+
+## fixtures: regenerate fixtures/dataset with the real writers
+fixtures: $(STAMP)
+	$(BIN)/python fixtures/make_fixtures.py
+
+## bench: the ingest benchmarks (side by side with plain rosbags / mcap loops)
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_ingest.py
+
+clean:
+	rm -rf $(VENV) demo-out benchmarks/out .pytest_cache .mypy_cache .ruff_cache
