@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from terrainctl.errors import ReaderError, TerrainctlError
+from terrainctl.errors import MessageError, ReaderError, TerrainctlError
 from terrainctl.io import messages as conv
 from terrainctl.io.dataset import DatasetConfig, RecordingSpec
 from terrainctl.io.decode import Decoder
@@ -65,6 +65,7 @@ class _Router:
         self.by_topic = {topic: modality for modality, topic in config.topics.items()}
         self.writers = writers
         self.handlers: dict[int, Handler | None] = {}
+        self._topic_of: dict[int, str] = {}
         self._by_key: dict[tuple[str, str, str], Handler | None] = {}
         self.pairer: DepthPairer | None = None
         self.modality_of: dict[str, str | None] = {}
@@ -91,11 +92,13 @@ class _Router:
         key = (channel.topic, channel.msgtype, channel.encoding)
         if key in self._by_key:  # repeated channel records share one handler
             handler = self.handlers[channel.id] = self._by_key[key]
+            self._topic_of[channel.id] = channel.topic
             return handler
         modality = self.modality(channel, raw)
         self.modality_of[channel.topic] = modality
         handler = self._make(modality, channel) if modality else None
         self.handlers[channel.id] = self._by_key[key] = handler
+        self._topic_of[channel.id] = channel.topic
         return handler
 
     def _make(self, modality: str, channel: Channel) -> Handler:
@@ -116,6 +119,15 @@ class _Router:
             return RgbHandler(path, dec, writer)
         func = {"joints": conv.joints_row, "camera_info": conv.camera_info_row}[modality]
         return RowHandler(path, dec, writer, func)
+
+    def disable(self, topic: str) -> None:
+        """Stop converting ``topic`` (after a malformed message; the recording will fail)."""
+        for cid, handler in list(self.handlers.items()):
+            if handler is not None and self._topic_of.get(cid) == topic:
+                self.handlers[cid] = None
+        for key in self._by_key:
+            if key[0] == topic:
+                self._by_key[key] = None
 
     def finish(self) -> list[str]:
         warnings: list[str] = []
@@ -158,6 +170,7 @@ def capture_log(
     topics = result.topics
     handlers = router.handlers
     seen = 0
+    malformed: dict[str, str] = {}
     source = open_source(spec.path, fmt)
     with source:
         for raw in source.messages():
@@ -179,15 +192,35 @@ def capture_log(
                 result.t_end_ns = t
             handler = handlers[channel.id] if channel.id in handlers else router.handler(raw)
             if handler is not None:
-                handler.add(raw)
-        result.warnings += router.finish()
+                try:
+                    handler.add(raw)
+                except MessageError as err:
+                    # keep reading: the error then lists every malformed topic, not the first
+                    malformed.setdefault(channel.topic, str(err))
+                    router.disable(channel.topic)
+        try:
+            result.warnings += router.finish()
+        except MessageError as err:
+            malformed.setdefault("(buffered)", str(err))
     if advance is not None:
         advance(seen % PROGRESS_EVERY, _total(source.index_counts))
     for topic, modality in router.modality_of.items():
         topics[topic].modality = modality
+    if malformed:
+        raise _malformed_error(spec.path, malformed)
     _check_counts(spec.path, topics, source.index_counts, result.warnings)
     _check_configured(spec.path, config, topics)
     return result
+
+
+def _malformed_error(path: Path, malformed: dict[str, str]) -> MessageError:
+    prefix = f"{path}: "
+    reasons = [m.removeprefix(prefix) for m in malformed.values()]
+    if len(reasons) == 1:
+        return MessageError(prefix + reasons[0])
+    return MessageError(
+        f"{prefix}{len(reasons)} topics hold malformed messages: " + "; ".join(reasons)
+    )
 
 
 def _total(counts: dict[str, int] | None) -> int | None:

@@ -1,0 +1,827 @@
+"""Throughput and memory of ``terrainctl.ingest`` beside the simplest code that does the job.
+
+Two workloads, generated once and cached under ``benchmarks/out/`` (git-ignored):
+
+(a) Fixed-layout messages: a ROS2 MCAP bag of ``geometry_msgs/msg/WrenchStamped`` at 1 kHz.
+    Contenders: a plain ``rosbags.highlevel.AnyReader`` loop that deserializes every message
+    and appends the stamp and the six values to Python lists, against ``ingest`` (which also
+    writes Parquet). Reported in messages per second.
+
+(b) Images: a ROS2 MCAP bag of 320x240 16UC1 depth images plus confidence maps with the same
+    header stamps, at 30 Hz. Contenders: the container's raw read rate (``mcap``'s
+    ``NonSeekingReader.iter_messages()``, payload bytes summed, nothing decoded), against
+    ``ingest``. Reported in MB/s of message payload (1 MB = 10**6 bytes). The peak RSS of each
+    is measured in a fresh child process per measurement.
+
+Every repeat runs each contender once, the order flipping from one repeat to the next; one
+untimed warm-up run of each precedes the repeats. Medians and ratios of medians are
+reported (the machine may be shared and noisy); ``--json`` also writes every raw timing.
+
+Run: ``.venv/bin/python benchmarks/bench_ingest.py [--quick] [--repeat N] [--json OUT.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.metadata
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+from mcap.reader import NonSeekingReader
+from numpy.typing import NDArray
+from rich.console import Console
+from rich.table import Table
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
+
+BENCH_DIR = Path(__file__).resolve().parent
+OUT_DIR = BENCH_DIR / "out"
+GENERATOR_VERSION = 1  # bump when the generated content changes, to invalidate the cache
+
+FT_TOPIC = "/foot/ft"
+FT_TYPE = "geometry_msgs/msg/WrenchStamped"
+FT_RATE_HZ = 1000.0
+DEPTH_TOPIC = "/ds325/depth"
+CONF_TOPIC = "/ds325/confidence"
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+IMAGE_RATE_HZ = 30.0
+IMAGE_H, IMAGE_W = 240, 320
+T0_NS = 1_700_000_000 * 1_000_000_000
+
+FULL = {"n_ft": 200_000, "n_images": 200, "repeat": 5}
+QUICK = {"n_ft": 20_000, "n_images": 40, "repeat": 2}
+TARGET_FT_RATIO = 5.0  # terrainctl msg/s over the AnyReader loop's
+TARGET_IMAGE_RATIO = 0.70  # terrainctl MB/s over the raw container read rate
+
+Contender = Callable[[], tuple[float, int]]  # () -> (seconds, result)
+
+
+# --------------------------------------------------------------------------- generation
+
+
+def _cached_bag(name: str, params: dict[str, Any], write: Callable[[Path], None]) -> Path:
+    """Path of the ``.mcap`` storage file of a cached bag, writing the bag first if needed.
+
+    The bag lives in ``OUT_DIR/<name>/bag/``; ``params.json`` beside it records what was
+    generated, and a cache whose parameters differ is rewritten. The bag is written into a
+    staging directory that is renamed into place, so an interrupted run leaves no half bag.
+    """
+    final = OUT_DIR / name
+    marker = final / "params.json"
+    if marker.is_file() and json.loads(marker.read_text()) == params:
+        found = sorted((final / "bag").glob("*.mcap"))
+        if len(found) == 1:
+            return found[0]
+    OUT_DIR.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=OUT_DIR))
+    staging.chmod(0o755)
+    try:
+        write(staging / "bag")
+        (staging / "params.json").write_text(json.dumps(params, indent=2) + "\n")
+        shutil.rmtree(final, ignore_errors=True)
+        staging.rename(final)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return next((final / "bag").glob("*.mcap"))
+
+
+def wrench_series(n: int, seed: int = 7) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Header stamps (ns) and ``fx fy fz tx ty tz`` of ``n`` foot force/torque samples at 1 kHz.
+
+    A walking foot: stride frequency wandering around 1.1 Hz, 60 % stance with a half-sine
+    normal load of about 260 N, braking-then-propulsion shear, small torques, a slow offset
+    drift and sensor noise, so no two messages are alike.
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FT_RATE_HZ
+    stride_hz = 1.1 + 0.1 * np.sin(2 * np.pi * t / 20.0)
+    phase = np.cumsum(stride_hz) / FT_RATE_HZ % 1.0
+    stance = phase < 0.6
+    s = np.where(stance, phase / 0.6, 0.0)
+    load = np.where(stance, np.sin(np.pi * s), 0.0)
+    drift = 0.8 * np.sin(2 * np.pi * t / 60.0)
+    fz = 260.0 * load + drift + rng.normal(0.0, 0.8, n)
+    fx = -35.0 * load * np.cos(np.pi * s) + rng.normal(0.0, 0.5, n)
+    fy = 9.0 * load * np.sin(2 * np.pi * s) + rng.normal(0.0, 0.5, n)
+    tx = 0.04 * fy + rng.normal(0.0, 0.02, n)
+    ty = -0.04 * fx + rng.normal(0.0, 0.02, n)
+    tz = 0.3 * load * np.sin(np.pi * s) + rng.normal(0.0, 0.01, n)
+    stamps = T0_NS + np.round(np.arange(n) * 1e9 / FT_RATE_HZ).astype(np.int64)
+    return stamps, np.column_stack([fx, fy, fz, tx, ty, tz])
+
+
+def write_wrench_bag(bag: Path, n: int, typestore: Typestore) -> None:
+    """Write ``n`` WrenchStamped messages (frame_id ``foot``) as a ROS2 MCAP bag at ``bag``."""
+    types = typestore.types
+    header_t, time_t = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    wrench_t, vector_t, stamped_t = (
+        types["geometry_msgs/msg/Wrench"],
+        types["geometry_msgs/msg/Vector3"],
+        types[FT_TYPE],
+    )
+    stamps, values = wrench_series(n)
+    latency = 300_000 + np.random.default_rng(8).integers(0, 200_000, n)  # 0.3-0.5 ms
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(FT_TOPIC, FT_TYPE, typestore=typestore)
+        for stamp, row, lag in zip(stamps.tolist(), values.tolist(), latency.tolist(), strict=True):
+            msg = stamped_t(
+                header=header_t(
+                    stamp=time_t(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+                    frame_id="foot",
+                ),
+                wrench=wrench_t(
+                    force=vector_t(x=row[0], y=row[1], z=row[2]),
+                    torque=vector_t(x=row[3], y=row[4], z=row[5]),
+                ),
+            )
+            writer.write(conn, stamp + lag, typestore.serialize_cdr(msg, FT_TYPE))
+
+
+def depth_frame(i: int, rng: np.random.Generator) -> tuple[NDArray[np.uint16], NDArray[np.uint16]]:
+    """Depth (mm, 300..3000, 0 = no return) and confidence (16UC1) of frame ``i``.
+
+    A tilted camera over the ground (near at the bottom rows, far at the top) with a box
+    obstacle sweeping across, range-proportional noise, dropouts and out-of-range pixels.
+    """
+    rows = np.arange(IMAGE_H, dtype=np.float64)[:, None]
+    cols = np.arange(IMAGE_W, dtype=np.float64)[None, :]
+    ground = 450.0 + 2900.0 * (1.0 - rows / (IMAGE_H - 1)) ** 1.8 + 0.0 * cols
+    depth = ground.copy()
+    cx = (40 + 6 * i) % (IMAGE_W + 80) - 40
+    box = (np.abs(cols - cx) < 35) & (rows > 90) & (rows < 200)
+    depth = np.where(box, 900.0 + 40.0 * np.sin(i / 7.0), depth)
+    depth = depth * (1.0 + rng.normal(0.0, 0.006, depth.shape))
+    confidence = 1800.0 * (600.0 / depth) ** 2 + rng.normal(0.0, 25.0, depth.shape)
+    invalid = (depth > 3000.0) | (rng.random(depth.shape) < 0.03)
+    depth_mm = np.where(invalid, 0.0, np.clip(depth, 300.0, 3000.0))
+    confidence = np.where(invalid, 0.0, np.clip(confidence, 1.0, 4095.0))
+    return np.rint(depth_mm).astype(np.uint16), np.rint(confidence).astype(np.uint16)
+
+
+def write_depth_bag(bag: Path, n: int, typestore: Typestore) -> None:
+    """Write ``n`` depth images and ``n`` confidence maps (same stamps, 30 Hz) at ``bag``."""
+    types = typestore.types
+    header_t, time_t = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    image_t = types[IMAGE_TYPE]
+    rng = np.random.default_rng(11)
+
+    def image(stamp: int, pixels: NDArray[np.uint16]) -> Any:
+        return image_t(
+            header=header_t(
+                stamp=time_t(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+                frame_id="ds325_depth_optical_frame",
+            ),
+            height=IMAGE_H,
+            width=IMAGE_W,
+            encoding="16UC1",
+            is_bigendian=0,
+            step=IMAGE_W * 2,
+            data=pixels.astype("<u2").view(np.uint8).ravel(),
+        )
+
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        depth_conn = writer.add_connection(DEPTH_TOPIC, IMAGE_TYPE, typestore=typestore)
+        conf_conn = writer.add_connection(CONF_TOPIC, IMAGE_TYPE, typestore=typestore)
+        for i in range(n):
+            stamp = T0_NS + round(i * 1e9 / IMAGE_RATE_HZ)
+            depth, confidence = depth_frame(i, rng)
+            raw_depth = typestore.serialize_cdr(image(stamp, depth), IMAGE_TYPE)
+            raw_conf = typestore.serialize_cdr(image(stamp, confidence), IMAGE_TYPE)
+            writer.write(depth_conn, stamp + 5_000_000, raw_depth)
+            writer.write(conf_conn, stamp + 6_000_000, raw_conf)
+
+
+# --------------------------------------------------------------------------- contenders
+
+
+class IngestFailedError(RuntimeError):
+    """terrainctl raised, or returned an error row or an unexpected message count."""
+
+
+def anyreader_wrench(path: Path, typestore: Typestore) -> int:
+    """Baseline (a): AnyReader loop appending the stamp and six values to lists; message count."""
+    stamps: list[int] = []
+    fx: list[float] = []
+    fy: list[float] = []
+    fz: list[float] = []
+    tx: list[float] = []
+    ty: list[float] = []
+    tz: list[float] = []
+    with AnyReader([path], default_typestore=typestore) as reader:
+        for conn, _log_time, raw in reader.messages():
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            stamp = msg.header.stamp
+            stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            force, torque = msg.wrench.force, msg.wrench.torque
+            fx.append(force.x)
+            fy.append(force.y)
+            fz.append(force.z)
+            tx.append(torque.x)
+            ty.append(torque.y)
+            tz.append(torque.z)
+    return len(stamps)
+
+
+def raw_mcap_payload(path: Path) -> int:
+    """Baseline (b): bytes of message payload in the file, read with mcap, nothing decoded."""
+    total = 0
+    with path.open("rb") as stream:
+        for _schema, _channel, message in NonSeekingReader(stream).iter_messages():
+            total += len(message.data)
+    return total
+
+
+def terrainctl_ingest(path: Path, captures: Path, expected: int) -> int:
+    """Run ``ingest(path, captures, force=True)``; its message count, or IngestFailedError."""
+    try:
+        summary = ingest(path, captures, force=True)
+    except Exception as err:
+        raise IngestFailedError(f"ingest raised {type(err).__name__}: {err}") from err
+    row = summary.recordings[0]
+    if row["error"] is not None:
+        raise IngestFailedError(f"ingest returned an error row: {row['error']}")
+    if row["n_messages"] != expected:
+        msg = f"ingest read {row['n_messages']} messages, the file holds {expected}"
+        raise IngestFailedError(msg)
+    return int(row["n_messages"])
+
+
+@contextlib.contextmanager
+def scratch_dir() -> Any:
+    """A fresh, empty captures directory under ``OUT_DIR/scratch``, removed afterwards."""
+    base = OUT_DIR / "scratch"
+    base.mkdir(parents=True, exist_ok=True)
+    path = Path(tempfile.mkdtemp(dir=base))
+    try:
+        yield path
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def timed(func: Callable[[], int]) -> Contender:
+    """A contender that times the whole call of ``func``."""
+
+    def run() -> tuple[float, int]:
+        start = time.perf_counter()
+        result = func()
+        return time.perf_counter() - start, result
+
+    return run
+
+
+def ingest_contender(path: Path, expected: int) -> Contender:
+    """A contender that ingests ``path`` into a fresh scratch directory (its removal untimed)."""
+
+    def run() -> tuple[float, int]:
+        with scratch_dir() as captures:
+            start = time.perf_counter()
+            n = terrainctl_ingest(path, captures, expected)
+            elapsed = time.perf_counter() - start
+        return elapsed, n
+
+    return run
+
+
+# --------------------------------------------------------------------------- timing
+
+
+@dataclass
+class Series:
+    """Timings of one contender: seconds per repeat, or the error that stopped it."""
+
+    name: str
+    seconds: list[float] = field(default_factory=list)
+    order: list[int] = field(default_factory=list)  # position (0 = first) in each repeat
+    result: int | None = None
+    error: str | None = None
+
+    @property
+    def median_s(self) -> float | None:
+        """Median wall time in seconds, None when nothing was timed."""
+        return statistics.median(self.seconds) if self.seconds else None
+
+
+def run_alternating(
+    contenders: dict[str, Contender], repeat: int, console: Console, label: str
+) -> dict[str, Series]:
+    """One untimed warm-up of each, then ``repeat`` rounds with the order flipped every round.
+
+    A contender that raises is not run again; its error message is kept in its Series.
+    """
+    series = {name: Series(name) for name in contenders}
+    names = list(contenders)
+    for name in names:
+        try:
+            series[name].result = contenders[name]()[1]
+        except Exception as err:  # reported; the other contenders go on
+            series[name].error = str(err) if isinstance(err, IngestFailedError) else repr(err)
+            console.print(f"  [red]{label} {name}: {series[name].error}[/red]")
+    for r in range(repeat):
+        order = names if r % 2 == 0 else names[::-1]
+        parts = []
+        for pos, name in enumerate(order):
+            s = series[name]
+            if s.error is not None:
+                continue
+            try:
+                elapsed, s.result = contenders[name]()
+            except Exception as err:  # reported; the other contenders go on
+                s.error = str(err) if isinstance(err, IngestFailedError) else repr(err)
+                console.print(f"  [red]{label} {name}: {s.error}[/red]")
+                continue
+            s.seconds.append(elapsed)
+            s.order.append(pos)
+            parts.append(f"{name} {elapsed:.3f} s")
+        console.print(f"  {label} repeat {r + 1}/{repeat}: " + ", ".join(parts))
+    return series
+
+
+# --------------------------------------------------------------------------- peak RSS
+
+INGEST_CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from pathlib import Path
+from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
+t1 = time.perf_counter()
+summary = ingest(Path(sys.argv[1]), Path(sys.argv[2]), force=True)
+t2 = time.perf_counter()
+row = summary.recordings[0]
+print(json.dumps({"import_s": t1 - t0, "run_s": t2 - t1,
+                  "n_messages": row["n_messages"], "error": row["error"]}))
+"""
+
+RAW_CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from mcap.reader import NonSeekingReader
+t1 = time.perf_counter()
+total = 0
+with open(sys.argv[1], "rb") as stream:
+    for _schema, _channel, message in NonSeekingReader(stream).iter_messages():
+        total += len(message.data)
+t2 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "run_s": t2 - t1, "payload_bytes": total}))
+"""
+
+IMPORT_CHILD = "import terrainctl.ingest"
+PASS_CHILD = "pass"
+# name -> (code, argv templates); measured in this order, reversed every other repeat
+RSS_CHILDREN: dict[str, tuple[str, tuple[str, ...]]] = {
+    "ingest": (INGEST_CHILD, ("{path}", "{captures}")),
+    "raw_read": (RAW_CHILD, ("{path}",)),
+    "import_only": (IMPORT_CHILD, ()),
+    "python_only": (PASS_CHILD, ()),
+}
+
+LAUNCHER = """
+import json, resource, subprocess, sys
+proc = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({"returncode": proc.returncode, "ru_maxrss": usage.ru_maxrss,
+                  "stdout": proc.stdout, "stderr": proc.stderr[-2000:]}))
+"""
+
+
+@dataclass
+class ChildRun:
+    """One child process: its own peak RSS (MiB), exit code, and the JSON it printed."""
+
+    maxrss_mib: float
+    returncode: int
+    report: dict[str, Any]
+    stderr_tail: str
+
+
+def _rss_mib(ru_maxrss: int) -> float:
+    """``ru_maxrss`` in MiB (Linux reports KiB, macOS bytes)."""
+    return ru_maxrss / 2**20 if sys.platform == "darwin" else ru_maxrss / 1024
+
+
+def run_child(code: str, *args: str) -> ChildRun:
+    """Run ``python -c code args`` in a fresh process and return its own peak RSS.
+
+    The child is started by a small launcher process that reads
+    ``getrusage(RUSAGE_CHILDREN).ru_maxrss`` once its only child has exited. Measuring a
+    direct child of this process would be wrong on Linux: ``exec`` carries the RSS
+    high-water mark of the forked parent into the child, so every child would report at
+    least this (large) benchmark process's peak. The launcher is a bare Python whose own
+    footprint is the floor of what can be measured (see the ``python -c pass`` row).
+    """
+    proc = subprocess.run(
+        [sys.executable, "-c", LAUNCHER, sys.executable, "-c", code, *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        return ChildRun(0.0, proc.returncode, {}, f"launcher failed: {proc.stderr[-2000:]}")
+    launched = json.loads(proc.stdout.strip().splitlines()[-1])
+    lines = launched["stdout"].strip().splitlines()
+    ok = launched["returncode"] == 0 and lines
+    report = json.loads(lines[-1]) if ok else {}
+    return ChildRun(
+        _rss_mib(launched["ru_maxrss"]), launched["returncode"], report, launched["stderr"]
+    )
+
+
+def child_error(run: ChildRun, expected: int | None) -> str | None:
+    """Why a child run failed (the exact message), or None; ``expected``: ingest's count."""
+    if run.returncode != 0:
+        last = run.stderr_tail.strip().splitlines()
+        return f"child exited {run.returncode}: {last[-1] if last else '(no stderr)'}"
+    if expected is None:
+        return None
+    if run.report.get("error") is not None:
+        return f"ingest returned an error row: {run.report['error']}"
+    if run.report.get("n_messages") != expected:
+        return f"ingest read {run.report.get('n_messages')} messages, the file holds {expected}"
+    return None
+
+
+def measure_rss(path: Path, expected: int, repeat: int, console: Console) -> dict[str, Any]:
+    """Peak RSS of ingest, the raw read, importing terrainctl and bare Python; a child each."""
+    runs: dict[str, list[ChildRun]] = {name: [] for name in RSS_CHILDREN}
+    errors: dict[str, str] = {}
+    for r in range(repeat):
+        order = list(runs) if r % 2 == 0 else list(runs)[::-1]
+        for name in order:
+            if name in errors:
+                continue
+            with scratch_dir() as captures:
+                code, args = RSS_CHILDREN[name]
+                run = run_child(code, *(a.format(path=path, captures=captures) for a in args))
+            problem = child_error(run, expected if name == "ingest" else None)
+            if problem is not None:
+                errors[name] = problem
+                console.print(f"  [red]rss {name}: {problem}[/red]")
+                continue
+            runs[name].append(run)
+        console.print(
+            f"  rss repeat {r + 1}/{repeat}: "
+            + ", ".join(f"{n} {v[-1].maxrss_mib:.0f} MiB" for n, v in runs.items() if v)
+        )
+    return {"runs": {k: [asdict(x) for x in v] for k, v in runs.items()}, "errors": errors}
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def check_ft_table(path: Path, n: int, typestore: Typestore) -> str | None:
+    """Ingest once and compare the ft table with the values AnyReader decodes (untimed)."""
+    with scratch_dir() as captures:
+        try:
+            terrainctl_ingest(path, captures, n)
+        except IngestFailedError as err:
+            return str(err)
+        files = list((captures / "ft").glob("*.parquet"))
+        if len(files) != 1:
+            return f"expected one ft table, found {len(files)}"
+        table = pq.read_table(files[0], columns=["t_ns", "fx", "tz", "frame_id"])
+    got_fx = np.asarray(table.column("fx"))
+    got_t = np.asarray(table.column("t_ns"))
+    ref_t: list[int] = []
+    ref_fx: list[float] = []
+    with AnyReader([path], default_typestore=typestore) as reader:
+        for conn, _t, raw in reader.messages():
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            ref_t.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            ref_fx.append(msg.wrench.force.x)
+    if (
+        table.num_rows != n
+        or not np.array_equal(got_t, ref_t)
+        or not np.array_equal(got_fx, ref_fx)
+    ):
+        return "ft table differs from the decoded messages"
+    if set(table.column("frame_id").to_pylist()) != {"foot"}:
+        return "ft table frame_id is not 'foot'"
+    return None
+
+
+def check_depth_table(path: Path, n_images: int) -> str | None:
+    """Ingest once and check the depth table has every frame, each with its confidence map."""
+    with scratch_dir() as captures:
+        try:
+            terrainctl_ingest(path, captures, 2 * n_images)
+        except IngestFailedError as err:
+            return str(err)
+        files = list((captures / "depth").glob("*.parquet"))
+        if len(files) != 1:
+            return f"expected one depth table, found {len(files)}"
+        table = pq.read_table(files[0], columns=["t_ns", "confidence"])
+    if table.num_rows != n_images:
+        return f"depth table has {table.num_rows} rows, expected {n_images}"
+    if table.column("confidence").null_count:
+        return f"{table.column('confidence').null_count} depth rows have no confidence map"
+    return None
+
+
+# --------------------------------------------------------------------------- report
+
+
+def machine_facts() -> dict[str, Any]:
+    """Python, CPU, platform, package versions and the git state of the checkout."""
+    cpu_model = ""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu_model = line.split(":", 1)[1].strip()
+                break
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    versions: dict[str, str | None] = {}
+    for pkg in ("terrainctl", "rosbags", "mcap", "pyarrow", "numpy"):
+        try:
+            versions[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            versions[pkg] = None
+    git: dict[str, Any] = {}
+    with contextlib.suppress(OSError, subprocess.CalledProcessError):
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=BENCH_DIR, capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "src"],
+            cwd=BENCH_DIR.parent, capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        git = {"commit": head, "src_modified": bool(dirty), "src_status": dirty.splitlines()}
+    return {
+        "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "python": sys.version.split()[0],
+        "implementation": platform.python_implementation(),
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_model": cpu_model,
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": affinity,
+        "packages": versions,
+        "git": git,
+    }
+
+
+def print_machine(console: Console, facts: dict[str, Any]) -> None:
+    """The machine facts, one short line each."""
+    pkgs = ", ".join(f"{k} {v}" for k, v in facts["packages"].items())
+    git = facts["git"]
+    rows = [
+        ("date", facts["date_utc"]),
+        ("python", f"{facts['python']} ({facts['implementation']})"),
+        ("platform", f"{facts['platform']} ({facts['machine']})"),
+        ("cpu", f"{facts['cpu_model'] or '?'}, {facts['cpu_count']} CPUs, "
+                f"{facts['cpus_usable']} usable by this process"),
+        ("packages", pkgs),
+        ("git", f"{git.get('commit', '?')}, uncommitted in src/: "
+                f"{' '.join(git.get('src_status', [])) or 'none'}"),
+    ]  # fmt: skip
+    for key, value in rows:
+        console.print(f"{key:>9}: {value}", soft_wrap=True)
+
+
+def _fmt(value: float | None, unit: str, digits: int = 0) -> str:
+    return "n/a" if value is None else f"{value:,.{digits}f} {unit}"
+
+
+def _spread(values: list[float]) -> str:
+    return f"{min(values):,.0f}-{max(values):,.0f}" if values else ""
+
+
+def summarize(results: dict[str, Any]) -> dict[str, Any]:
+    """Medians, throughputs and ratios from the raw timings (stored under ``summary``)."""
+    ft, img = results["ft"], results["images"]
+    n_ft, payload = ft["n_messages"], img["payload_bytes"]
+    base_s, tc_s = ft["series"]["anyreader"].median_s, ft["series"]["terrainctl"].median_s
+    raw_s, ing_s = img["series"]["raw_read"].median_s, img["series"]["terrainctl"].median_s
+    base_rate = n_ft / base_s if base_s else None
+    tc_rate = n_ft / tc_s if tc_s else None
+    raw_mbs = payload / raw_s / 1e6 if raw_s else None
+    ing_mbs = payload / ing_s / 1e6 if ing_s else None
+    ft_ratio = tc_rate / base_rate if tc_rate and base_rate else None
+    img_ratio = ing_mbs / raw_mbs if ing_mbs and raw_mbs else None
+    rss = {
+        name: statistics.median(r["maxrss_mib"] for r in runs) if runs else None
+        for name, runs in img["rss"]["runs"].items()
+    }
+    cold = [r["report"]["run_s"] for r in img["rss"]["runs"]["ingest"]]
+    return {
+        "ft_anyreader_msg_per_s": base_rate,
+        "ft_terrainctl_msg_per_s": tc_rate,
+        "ft_ratio": ft_ratio,
+        "ft_target_met": ft_ratio is not None and ft_ratio >= TARGET_FT_RATIO,
+        "img_raw_mb_per_s": raw_mbs,
+        "img_terrainctl_mb_per_s": ing_mbs,
+        "img_ratio": img_ratio,
+        "img_target_met": img_ratio is not None and img_ratio >= TARGET_IMAGE_RATIO,
+        "rss_median_mib": rss,
+        "img_cold_ingest_median_s": statistics.median(cold) if cold else None,
+    }
+
+
+def print_report(console: Console, results: dict[str, Any], summary: dict[str, Any]) -> None:
+    """The table of medians, ratios and targets, then any errors."""
+    ft, img = results["ft"], results["images"]
+    n_ft, payload = ft["n_messages"], img["payload_bytes"]
+
+    def rates(series: Series, scale: float) -> str:
+        return _spread([scale / s for s in series.seconds])
+
+    def met(flag: bool, value: float | None) -> str:
+        if value is None:
+            return "[red]n/a[/red]"
+        return "[green]yes[/green]" if flag else "[red]no[/red]"
+
+    table = Table(title=f"terrainctl ingest benchmark ({results['repeat']} repeats, medians)")
+    for col in ("measurement", "median", "range over repeats", "ratio", "target", "met"):
+        table.add_column(col, justify="left" if col == "measurement" else "right")
+    s = ft["series"]
+    table.add_row(
+        f"(a) AnyReader loop, {n_ft:,} WrenchStamped",
+        _fmt(summary["ft_anyreader_msg_per_s"], "msg/s"),
+        rates(s["anyreader"], n_ft), "", "", "",
+    )  # fmt: skip
+    table.add_row(
+        "(a) terrainctl ingest (+ Parquet)",
+        _fmt(summary["ft_terrainctl_msg_per_s"], "msg/s"),
+        rates(s["terrainctl"], n_ft),
+        _fmt(summary["ft_ratio"], "x", 2),
+        f">= {TARGET_FT_RATIO:g}x",
+        met(summary["ft_target_met"], summary["ft_ratio"]),
+    )
+    s = img["series"]
+    table.add_row(
+        f"(b) raw mcap read, {img['n_messages']} images, {payload / 1e6:.1f} MB",
+        _fmt(summary["img_raw_mb_per_s"], "MB/s", 1),
+        rates(s["raw_read"], payload / 1e6), "", "", "",
+    )  # fmt: skip
+    ratio = summary["img_ratio"]
+    table.add_row(
+        "(b) terrainctl ingest (+ Parquet)",
+        _fmt(summary["img_terrainctl_mb_per_s"], "MB/s", 1),
+        rates(s["terrainctl"], payload / 1e6),
+        "n/a" if ratio is None else f"{100 * ratio:.0f} %",
+        f">= {100 * TARGET_IMAGE_RATIO:.0f} %",
+        met(summary["img_target_met"], ratio),
+    )
+    rss_runs = img["rss"]["runs"]
+    labels = {
+        "ingest": "(b) peak RSS, ingest in a fresh process",
+        "raw_read": "(b) peak RSS, raw mcap read (reference)",
+        "import_only": "    peak RSS, python -c 'import terrainctl.ingest'",
+        "python_only": "    peak RSS, python -c pass (measurement floor)",
+    }
+    for name, label in labels.items():
+        values = [r["maxrss_mib"] for r in rss_runs[name]]
+        table.add_row(
+            label, _fmt(summary["rss_median_mib"][name], "MiB"), _spread(values), "", "", ""
+        )
+    cold = summary["img_cold_ingest_median_s"]
+    table.add_row(
+        "(b) ingest, first call in a fresh process",
+        _fmt(payload / cold / 1e6 if cold else None, "MB/s", 1),
+        _spread([payload / r["report"]["run_s"] / 1e6 for r in rss_runs["ingest"]]),
+        "", "", "",
+    )  # fmt: skip
+    console.print(table)
+    errors = [
+        f"{part} {name}: {series.error}"
+        for part in ("ft", "images")
+        for name, series in results[part]["series"].items()
+        if series.error
+    ]
+    errors += [f"rss {k}: {v}" for k, v in img["rss"]["errors"].items()]
+    errors += [f"check {k}: {v}" for k, v in results["checks"].items() if v]
+    for line in errors:
+        console.print(f"[red]ERROR[/red] {line}")
+
+
+# --------------------------------------------------------------------------- main
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """Command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--quick", action="store_true", help="20,000 messages / 40 images")
+    parser.add_argument("--repeat", type=int, default=None, help="timed rounds (default 5; 2)")
+    parser.add_argument("--json", type=Path, default=None, help="write raw timings here")
+    args = parser.parse_args(argv)
+    if args.repeat is not None and args.repeat < 1:
+        parser.error("--repeat must be at least 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run both workloads, print the report; 1 when a contender or a check failed."""
+    args = parse_args(argv)
+    preset = QUICK if args.quick else FULL
+    repeat = args.repeat or preset["repeat"]
+    n_ft, n_images = preset["n_ft"], preset["n_images"]
+    console = Console(highlight=False)
+    if not console.is_terminal:
+        console = Console(highlight=False, width=120)  # a log file: do not wrap at 80
+    facts = machine_facts()
+    print_machine(console, facts)
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+
+    start = time.perf_counter()
+    ft_path = _cached_bag(
+        f"wrench_{n_ft}",
+        {"version": GENERATOR_VERSION, "n": n_ft, "rate_hz": FT_RATE_HZ},
+        lambda bag: write_wrench_bag(bag, n_ft, typestore),
+    )
+    img_path = _cached_bag(
+        f"depth_{n_images}",
+        {"version": GENERATOR_VERSION, "n": n_images, "rate_hz": IMAGE_RATE_HZ,
+         "size": [IMAGE_W, IMAGE_H]},
+        lambda bag: write_depth_bag(bag, n_images, typestore),
+    )  # fmt: skip
+    console.print(
+        f"inputs ready in {time.perf_counter() - start:.1f} s: {ft_path} "
+        f"({ft_path.stat().st_size / 1e6:.1f} MB), {img_path} "
+        f"({img_path.stat().st_size / 1e6:.1f} MB)",
+        soft_wrap=True,
+    )
+
+    checks = {
+        "ft_table": check_ft_table(ft_path, n_ft, typestore),
+        "depth_table": check_depth_table(img_path, n_images),
+    }
+    console.print("checks: " + json.dumps(checks))
+
+    console.print(f"(a) {n_ft:,} WrenchStamped messages")
+    ft_series = run_alternating(
+        {
+            "anyreader": timed(lambda: anyreader_wrench(ft_path, typestore)),
+            "terrainctl": ingest_contender(ft_path, n_ft),
+        },
+        repeat,
+        console,
+        "(a)",
+    )
+    console.print(f"(b) {n_images} depth images + {n_images} confidence maps")
+    payload = raw_mcap_payload(img_path)
+    img_series = run_alternating(
+        {
+            "raw_read": timed(lambda: raw_mcap_payload(img_path)),
+            "terrainctl": ingest_contender(img_path, 2 * n_images),
+        },
+        repeat,
+        console,
+        "(b)",
+    )
+    rss = measure_rss(img_path, 2 * n_images, repeat, console)
+
+    results: dict[str, Any] = {
+        "machine": facts,
+        "quick": args.quick,
+        "repeat": repeat,
+        "checks": checks,
+        "ft": {"path": str(ft_path), "n_messages": n_ft, "file_bytes": ft_path.stat().st_size,
+               "series": ft_series},
+        "images": {"path": str(img_path), "n_messages": 2 * n_images, "payload_bytes": payload,
+                   "file_bytes": img_path.stat().st_size, "series": img_series, "rss": rss},
+    }  # fmt: skip
+    summary = summarize(results)
+    print_report(console, results, summary)
+
+    if args.json is not None:
+        doc = dict(
+            results,
+            summary=summary,
+            targets={"ft_ratio": TARGET_FT_RATIO, "img_ratio": TARGET_IMAGE_RATIO},
+        )
+        for part in ("ft", "images"):
+            doc[part] = dict(results[part], series={
+                k: asdict(v) | {"median_s": v.median_s} for k, v in results[part]["series"].items()
+            })  # fmt: skip
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        console.print(f"raw timings written to {args.json}")
+
+    failed = (
+        any(v for v in checks.values())
+        or rss["errors"]
+        or any(s.error for part in (ft_series, img_series) for s in part.values())
+    )
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

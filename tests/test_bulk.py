@@ -1,0 +1,86 @@
+"""numpy bulk decoding agrees with rosbags' deserializers, and declines what it cannot do."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from terrainctl.io.bulk import decode_batch
+
+ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+ROS1 = get_typestore(Stores.ROS1_NOETIC)
+
+
+def _imu(store, i: int, frame: str):  # type: ignore[no-untyped-def]
+    t = store.types
+    rng = np.random.default_rng(i)
+    stamp = t["builtin_interfaces/msg/Time"]
+    sec = {"sec": 1_600_000_000 + i}
+    sec |= {"nanosec": 999_999_999 - i} if "nanosec" in stamp.__dataclass_fields__ else {"nsec": i}
+    header_fields = {"stamp": stamp(**sec), "frame_id": frame}
+    if "seq" in t["std_msgs/msg/Header"].__dataclass_fields__:
+        header_fields["seq"] = i
+    q = t["geometry_msgs/msg/Quaternion"](*rng.normal(size=4))
+    v = [t["geometry_msgs/msg/Vector3"](*rng.normal(size=3)) for _ in range(2)]
+    cov = [rng.normal(size=9) for _ in range(3)]
+    return t["sensor_msgs/msg/Imu"](
+        t["std_msgs/msg/Header"](**header_fields), q, cov[0], v[0], cov[1], v[1], cov[2]
+    )
+
+
+@pytest.mark.parametrize(("store", "encoding"), [(ROS2, "cdr"), (ROS1, "ros1")])
+def test_imu_batch_matches_deserializer_for_any_frame_id_length(store, encoding) -> None:  # type: ignore[no-untyped-def]
+    frames = ["", "a", "ab", "abc", "imu_link", "x" * 13, "ünïcode"]
+    msgs = [_imu(store, i, frames[i % len(frames)]) for i in range(40)]
+    ser = store.serialize_cdr if encoding == "cdr" else store.serialize_ros1
+    datas = [bytes(ser(m, "sensor_msgs/msg/Imu")) for m in msgs]
+    batch = decode_batch(datas, "sensor_msgs/msg/Imu", encoding)
+    assert batch is not None
+    for row, msg, frame in zip(batch.values, msgs, (m.header.frame_id for m in msgs), strict=True):
+        want = np.concatenate([
+            [msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w],
+            msg.orientation_covariance,
+            [msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z],
+            msg.angular_velocity_covariance,
+            [msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z],
+            msg.linear_acceleration_covariance,
+        ])  # fmt: skip
+        np.testing.assert_array_equal(row, want)
+        assert frame in frames
+    assert batch.frame_id == [m.header.frame_id for m in msgs]
+    assert batch.stamp_ns is not None
+    nsec = [getattr(m.header.stamp, "nanosec", getattr(m.header.stamp, "nsec", 0)) for m in msgs]
+    want_ns = [m.header.stamp.sec * 10**9 + n for m, n in zip(msgs, nsec, strict=True)]
+    assert batch.stamp_ns.tolist() == want_ns
+
+
+def test_negative_cdr_seconds_are_signed() -> None:
+    msg = _imu(ROS2, 0, "f")
+    msg.header.stamp.sec = -2
+    data = bytes(ROS2.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    batch = decode_batch([data], "sensor_msgs/msg/Imu", "cdr")
+    assert batch is not None and batch.stamp_ns is not None
+    assert batch.stamp_ns[0] == -2 * 10**9 + msg.header.stamp.nanosec
+
+
+def test_declines_big_endian_trailing_bytes_and_unknown_encodings() -> None:
+    msg = _imu(ROS2, 1, "f")
+    little = bytes(ROS2.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    big = bytes(ROS2.serialize_cdr(msg, "sensor_msgs/msg/Imu", little_endian=False))
+    assert decode_batch([little, big], "sensor_msgs/msg/Imu", "cdr") is None
+    assert decode_batch([little + b"\x00" * 8], "sensor_msgs/msg/Imu", "cdr") is None
+    assert decode_batch([little], "sensor_msgs/msg/Imu", "json") is None
+    assert decode_batch([little[:10]], "sensor_msgs/msg/Imu", "cdr") is None
+
+
+def test_unstamped_wrench() -> None:
+    t = ROS2.types
+    vec = t["geometry_msgs/msg/Vector3"]
+    msg = t["geometry_msgs/msg/Wrench"](force=vec(1.0, 2.0, 3.0), torque=vec(4.0, 5.0, 6.0))
+    for store, enc in ((ROS2, "cdr"), (ROS1, "ros1")):
+        ser = store.serialize_cdr if enc == "cdr" else store.serialize_ros1
+        batch = decode_batch([bytes(ser(msg, "geometry_msgs/msg/Wrench"))] * 2,
+                             "geometry_msgs/msg/Wrench", enc)  # fmt: skip
+        assert batch is not None and batch.stamp_ns is None
+        assert batch.values.tolist() == [[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]] * 2
