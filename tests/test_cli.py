@@ -125,7 +125,7 @@ def test_manifest_with_ranges_splits_groups_and_params(tmp_path: Path) -> None:
     assert code == 0
     first, second = json.loads(stdout)["recordings"]
     assert (first["label"], first["split"], first["group"]) == ("grit", "train", "run1")
-    assert json.loads(first["params"]) == {"v_down": 0.6, "v_lift": 0.8}
+    assert first["params"] == {"v_down": 0.6, "v_lift": 0.8}
     ft_first = first["tables"]["ft"]
     assert ft_first == 10  # 200 Hz for 0.05 s, start inclusive, end exclusive
     assert ft_first + second["tables"]["ft"] == 20

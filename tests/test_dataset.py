@@ -92,10 +92,10 @@ def test_console_script_prints_one_line_and_exits_non_zero(tmp_path: Path) -> No
     bad = tmp_path / "ds" / "x" / "cut.bag"
     bad.parent.mkdir(parents=True)
     bad.write_bytes((DATASET / "gravel" / "full_ros1.bag").read_bytes()[:5000])
+    command = [sys.executable, "-m", "terrainctl", "ingest", str(tmp_path / "ds")]
     proc = subprocess.run(
-        [sys.executable, "-m", "terrainctl", "ingest", str(tmp_path / "ds"), "-o", str(tmp_path / "o")],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
+        [*command, "-o", str(tmp_path / "o")], capture_output=True, text=True, check=False
+    )
     assert proc.returncode == 3
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "cut.bag" in lines[0]

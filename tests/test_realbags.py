@@ -14,9 +14,9 @@ Ground truth comes from the corpus itself:
 from __future__ import annotations
 
 import json
-import sqlite3
 import os
 import re
+import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any

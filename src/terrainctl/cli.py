@@ -94,14 +94,17 @@ def _summary_table(summary: Any) -> Table:
 
 
 def _json_summary(summary: Any) -> dict[str, Any]:
-    return {
-        "captures": str(summary.captures),
-        "counts": summary.counts(),
-        "recordings": [
-            r | {"status": summary.status.get(r["recording_id"]), "tables": dict(r["tables"] or [])}
-            for r in summary.recordings
-        ],
-    }
+    recordings = []
+    for row in summary.recordings:
+        recordings.append(
+            row
+            | {
+                "status": summary.status.get(row["recording_id"]),
+                "tables": dict(row["tables"] or []),
+                "params": json.loads(row["params"] or "{}"),
+            }
+        )
+    return {"captures": str(summary.captures), "counts": summary.counts(), "recordings": recordings}
 
 
 @app.command()

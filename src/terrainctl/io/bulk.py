@@ -46,13 +46,44 @@ def _gather_u32(buf: NDArray[np.uint8], pos: NDArray[np.int64]) -> NDArray[np.in
 
 def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | None:
     """Decode ``datas`` (all of ``msgtype`` in ``encoding``) or return None if any differs."""
-    has_header, nvals = LAYOUTS[msgtype]
-    if not datas or encoding not in {"cdr", "ros1"}:
+    if not datas:
         return None
     lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
     starts = np.zeros(len(datas), dtype=np.int64)
     np.cumsum(lengths[:-1], out=starts[1:])
-    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    return decode_fixed(b"".join(datas), starts, lengths, msgtype, encoding)
+
+
+def _frame_ids(buf: NDArray[np.uint8], at: NDArray[np.int64], size: NDArray[np.int64]) -> list[str]:
+    """The header frame_id strings (usually all equal: then decoded once)."""
+    if size.min() == size.max():
+        width = int(size[0])
+        if width == 0:
+            return [""] * len(at)
+        text = buf[at[:, None] + np.arange(width)]
+        if np.all(text == text[0]):
+            return [bytes(text[0]).decode("utf-8", errors="replace")] * len(at)
+    return [
+        bytes(buf[a : a + n]).decode("utf-8", errors="replace")
+        for a, n in zip(at.tolist(), size.tolist(), strict=True)
+    ]
+
+
+def decode_fixed(
+    data: bytes,
+    starts: NDArray[np.int64],
+    lengths: NDArray[np.int64],
+    msgtype: str,
+    encoding: str,
+) -> Batch | None:
+    """Decode the messages ``data[starts[i] : starts[i] + lengths[i]]`` or return None.
+
+    None means some message does not have the fixed layout of ``msgtype`` (see module doc).
+    """
+    has_header, nvals = LAYOUTS[msgtype]
+    if not len(starts) or encoding not in {"cdr", "ros1"}:
+        return None
+    buf = np.frombuffer(data, dtype=np.uint8)
     base = starts + (4 if encoding == "cdr" else 0)
     # bytes 0-1 of the CDR encapsulation header are 00 01 for little-endian CDR
     if encoding == "cdr" and (
@@ -72,8 +103,7 @@ def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | Non
         strlen = _gather_u32(buf, base + off + 8)
         text_at = base + off + 12
         if encoding == "cdr":
-            rel = off + 12 + strlen
-            value_at = base + ((rel + 7) // 8) * 8
+            value_at = base + ((off + 12 + strlen + 7) // 8) * 8
             text_len = np.maximum(strlen - 1, 0)
         else:
             value_at = text_at + strlen
@@ -84,12 +114,7 @@ def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | Non
     if np.any(value_at + 8 * nvals != starts + lengths):
         return None
     if has_header:
-        frame_ids = [
-            bytes(d[t - s : t - s + n]).decode("utf-8", errors="replace")
-            for d, s, t, n in zip(
-                datas, starts.tolist(), text_at.tolist(), text_len.tolist(), strict=True
-            )
-        ]
+        frame_ids = _frame_ids(buf, text_at, text_len)
     idx = value_at[:, None] + np.arange(8 * nvals)
-    values = buf[idx].copy().view("<f8").reshape(len(datas), nvals)
+    values = buf[idx].copy().view("<f8").reshape(len(starts), nvals)
     return Batch(stamp_ns, frame_ids, values)

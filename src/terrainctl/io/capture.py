@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from terrainctl.errors import MessageError, ReaderError, TerrainctlError
 from terrainctl.io import messages as conv
 from terrainctl.io.dataset import DatasetConfig, RecordingSpec
@@ -23,7 +25,7 @@ from terrainctl.io.routing import (
     RgbHandler,
     RowHandler,
 )
-from terrainctl.io.sources import Channel, RawMessage, open_source
+from terrainctl.io.sources import Channel, ChunkMessages, RawMessage, open_source
 from terrainctl.io.tables import TableWriter
 
 Advance = Callable[[int, int | None], None]
@@ -64,8 +66,7 @@ class _Router:
         self.topics = config.topics
         self.by_topic = {topic: modality for modality, topic in config.topics.items()}
         self.writers = writers
-        self.handlers: dict[int, Handler | None] = {}
-        self._topic_of: dict[int, str] = {}
+        self.handlers: dict[Channel, Handler | None] = {}
         self._by_key: dict[tuple[str, str, str], Handler | None] = {}
         self.pairer: DepthPairer | None = None
         self.modality_of: dict[str, str | None] = {}
@@ -91,14 +92,12 @@ class _Router:
         channel = raw.channel
         key = (channel.topic, channel.msgtype, channel.encoding)
         if key in self._by_key:  # repeated channel records share one handler
-            handler = self.handlers[channel.id] = self._by_key[key]
-            self._topic_of[channel.id] = channel.topic
+            handler = self.handlers[channel] = self._by_key[key]
             return handler
         modality = self.modality(channel, raw)
         self.modality_of[channel.topic] = modality
         handler = self._make(modality, channel) if modality else None
-        self.handlers[channel.id] = self._by_key[key] = handler
-        self._topic_of[channel.id] = channel.topic
+        self.handlers[channel] = self._by_key[key] = handler
         return handler
 
     def _make(self, modality: str, channel: Channel) -> Handler:
@@ -122,9 +121,9 @@ class _Router:
 
     def disable(self, topic: str) -> None:
         """Stop converting ``topic`` (after a malformed message; the recording will fail)."""
-        for cid, handler in list(self.handlers.items()):
-            if handler is not None and self._topic_of.get(cid) == topic:
-                self.handlers[cid] = None
+        for channel in list(self.handlers):
+            if channel.topic == topic:
+                self.handlers[channel] = None
         for key in self._by_key:
             if key[0] == topic:
                 self._by_key[key] = None
@@ -148,6 +147,113 @@ def _first_log_time(spec: RecordingSpec) -> int | None:
     return earliest
 
 
+class _Capture:
+    """State of one pass over a log: counters, range, handlers, malformed topics."""
+
+    def __init__(
+        self, spec: RecordingSpec, config: DatasetConfig, writers: Callable[[str], TableWriter]
+    ) -> None:
+        self.lo = self.hi = None
+        if spec.start_s is not None or spec.end_s is not None:
+            t0 = _first_log_time(spec) or 0
+            self.lo = t0 + round((spec.start_s or 0.0) * 1e9)
+            self.hi = t0 + round(spec.end_s * 1e9) if spec.end_s is not None else None
+        self.result = CaptureResult()
+        self.router = _Router(spec.path, config, writers)
+        self.malformed: dict[str, str] = {}
+
+    def counter(self, channel: Channel) -> TopicCount:
+        counter = self.result.topics.get(channel.topic)
+        if counter is None:
+            counter = TopicCount(channel.topic, channel.msgtype, None)
+            self.result.topics[channel.topic] = counter
+        return counter
+
+    def handler(self, raw: RawMessage) -> Handler | None:
+        handlers = self.router.handlers
+        return handlers[raw.channel] if raw.channel in handlers else self.router.handler(raw)
+
+    def _span(self, start: int, end: int) -> None:
+        r = self.result
+        r.t_start_ns = start if r.t_start_ns is None else min(start, r.t_start_ns)
+        r.t_end_ns = end if r.t_end_ns is None else max(end, r.t_end_ns)
+
+    def _failed(self, channel: Channel, err: MessageError) -> None:
+        # keep reading: the error then lists every malformed topic, not only the first
+        self.malformed.setdefault(channel.topic, str(err))
+        self.router.disable(channel.topic)
+
+    def message(self, raw: RawMessage) -> None:
+        """Count one message and, inside the range, hand it to its channel's handler."""
+        counter = self.counter(raw.channel)
+        counter.count += 1
+        t = raw.log_time_ns
+        if (self.lo is not None and t < self.lo) or (self.hi is not None and t >= self.hi):
+            return
+        counter.in_range += 1
+        self._span(t, t)
+        handler = self.handler(raw)
+        if handler is not None:
+            try:
+                handler.add(raw)
+            except MessageError as err:
+                self._failed(raw.channel, err)
+
+    def chunk(self, chunk: ChunkMessages) -> None:
+        """A whole MCAP chunk: fixed-layout channels in bulk, the rest message by message."""
+        b = chunk.batch
+        ids = b.channel_ids
+        bulk: dict[int, BulkHandler] = {}
+        for cid in np.unique(ids).tolist():
+            channel = chunk.channels[cid]
+            first = int(np.argmax(ids == cid))
+            handler = self.handler(RawMessage(channel, int(b.log_times[first]), b.data(first)))
+            if isinstance(handler, BulkHandler):
+                bulk[cid] = handler
+        if not bulk:
+            for raw in chunk.expand():
+                self.message(raw)
+            return
+        in_bulk = np.isin(ids, list(bulk))
+        for i in np.flatnonzero(~in_bulk).tolist():
+            cid = int(ids[i])
+            self.message(
+                RawMessage(chunk.channels[cid], int(b.log_times[i]), b.data(i),
+                           int(b.publish_times[i]), int(b.sequences[i]))
+            )  # fmt: skip
+        for cid, handler in bulk.items():
+            channel = chunk.channels[cid]
+            sel = np.flatnonzero(ids == cid)
+            counter = self.counter(channel)
+            counter.count += len(sel)
+            times = b.log_times[sel]
+            keep = np.ones(len(sel), dtype=bool)
+            if self.lo is not None:
+                keep &= times >= self.lo
+            if self.hi is not None:
+                keep &= times < self.hi
+            if not keep.all():
+                sel, times = sel[keep], times[keep]
+            counter.in_range += len(sel)
+            if not len(sel):
+                continue
+            self._span(int(times.min()), int(times.max()))
+            if self.router.handlers.get(channel) is not handler:
+                continue  # disabled after a malformed message
+            try:
+                handler.add_arrays(b.buffer, b.starts[sel], b.lengths[sel], times)
+            except MessageError as err:
+                self._failed(channel, err)
+
+    def finish(self) -> None:
+        try:
+            self.result.warnings += self.router.finish()
+        except MessageError as err:
+            self.malformed.setdefault("(buffered)", str(err))
+        for topic, modality in self.router.modality_of.items():
+            self.result.topics[topic].modality = modality
+
+
 def capture_log(
     spec: RecordingSpec,
     fmt: Format,
@@ -157,59 +263,31 @@ def capture_log(
 ) -> CaptureResult:
     """Read the log of ``spec`` into capture tables (opened through ``writers``).
 
-    Raises ReaderError when the file is unreadable, a configured topic is missing, or fewer
-    messages were read than the container's index lists.
+    Raises ReaderError when the file is unreadable, a configured topic is missing, a
+    message is malformed, or fewer messages were read than the container's index lists.
     """
-    lo = hi = None
-    if spec.start_s is not None or spec.end_s is not None:
-        t0 = _first_log_time(spec) or 0
-        lo = t0 + round((spec.start_s or 0.0) * 1e9)
-        hi = t0 + round(spec.end_s * 1e9) if spec.end_s is not None else None
-    result = CaptureResult()
-    router = _Router(spec.path, config, writers)
-    topics = result.topics
-    handlers = router.handlers
-    seen = 0
-    malformed: dict[str, str] = {}
+    state = _Capture(spec, config, writers)
+    seen = reported = 0
     source = open_source(spec.path, fmt)
     with source:
-        for raw in source.messages():
-            channel = raw.channel
-            counter = topics.get(channel.topic)
-            if counter is None:
-                counter = topics[channel.topic] = TopicCount(channel.topic, channel.msgtype, None)
-            counter.count += 1
-            seen += 1
-            if advance is not None and seen % PROGRESS_EVERY == 0:
-                advance(PROGRESS_EVERY, _total(source.index_counts))
-            t = raw.log_time_ns
-            if (lo is not None and t < lo) or (hi is not None and t >= hi):
-                continue
-            counter.in_range += 1
-            if result.t_start_ns is None or t < result.t_start_ns:
-                result.t_start_ns = t
-            if result.t_end_ns is None or t > result.t_end_ns:
-                result.t_end_ns = t
-            handler = handlers[channel.id] if channel.id in handlers else router.handler(raw)
-            if handler is not None:
-                try:
-                    handler.add(raw)
-                except MessageError as err:
-                    # keep reading: the error then lists every malformed topic, not the first
-                    malformed.setdefault(channel.topic, str(err))
-                    router.disable(channel.topic)
-        try:
-            result.warnings += router.finish()
-        except MessageError as err:
-            malformed.setdefault("(buffered)", str(err))
+        for item in source.items():
+            if isinstance(item, RawMessage):
+                state.message(item)
+                seen += 1
+            else:
+                state.chunk(item)
+                seen += len(item)
+            if advance is not None and seen - reported >= PROGRESS_EVERY:
+                advance(seen - reported, _total(source.index_counts))
+                reported = seen
+        state.finish()
     if advance is not None:
-        advance(seen % PROGRESS_EVERY, _total(source.index_counts))
-    for topic, modality in router.modality_of.items():
-        topics[topic].modality = modality
-    if malformed:
-        raise _malformed_error(spec.path, malformed)
-    _check_counts(spec.path, topics, source.index_counts, result.warnings)
-    _check_configured(spec.path, config, topics)
+        advance(seen - reported, _total(source.index_counts))
+    if state.malformed:
+        raise _malformed_error(spec.path, state.malformed)
+    result = state.result
+    _check_counts(spec.path, result.topics, source.index_counts, result.warnings)
+    _check_configured(spec.path, config, result.topics)
     return result
 
 

@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from terrainctl.errors import MessageError
 from terrainctl.io import messages as conv
-from terrainctl.io.bulk import decode_batch
+from terrainctl.io.bulk import Batch, decode_batch, decode_fixed
 from terrainctl.io.decode import Decoder
 from terrainctl.io.pointcloud import cloud_points
 from terrainctl.io.sources import Channel, RawMessage
@@ -111,7 +112,11 @@ class RgbHandler(Handler):
 
 
 class BulkHandler(Handler):
-    """WrenchStamped / Wrench / Imu decoded in batches with numpy (see :mod:`bulk`)."""
+    """WrenchStamped / Wrench / Imu decoded in batches with numpy (see :mod:`bulk`).
+
+    Messages arrive one at a time (:meth:`add`) or a chunk at a time (:meth:`add_arrays`);
+    decoded blocks are concatenated into row groups of ``ROWS_PER_GROUP`` rows.
+    """
 
     COLUMNS: ClassVar[dict[str, tuple[str, ...]]] = {
         "ft": ("fx", "fy", "fz", "tx", "ty", "tz"),
@@ -123,6 +128,7 @@ class BulkHandler(Handler):
         "angular_velocity_cov": 9,
         "linear_acceleration_cov": 9,
     }
+    ROWS_PER_GROUP = 65_536
 
     def __init__(
         self, path: Path, decoder: Decoder, writer: TableWriter, modality: str, channel: Channel
@@ -132,44 +138,99 @@ class BulkHandler(Handler):
         self.func = conv.wrench_row if modality == "ft" else conv.imu_row
         self.datas: list[bytes] = []
         self.times: list[int] = []
+        self.blocks: list[dict[str, Any]] = []
+        self.block_rows = 0
 
     def add(self, raw: RawMessage) -> None:
         self.datas.append(raw.data)
         self.times.append(raw.log_time_ns)
         if len(self.datas) >= BULK_BATCH:
-            self.flush()
+            self._decode_pending()
 
-    def flush(self) -> None:
+    def add_arrays(
+        self,
+        buffer: bytes,
+        starts: NDArray[np.int64],
+        lengths: NDArray[np.int64],
+        log_times: NDArray[np.int64],
+    ) -> None:
+        """Add the messages ``buffer[starts[i] : starts[i] + lengths[i]]`` of this channel."""
+        self._decode_pending()
+        batch = decode_fixed(buffer, starts, lengths, self.channel.msgtype, self.channel.encoding)
+        if batch is None:
+            for start, n in zip(starts.tolist(), lengths.tolist(), strict=True):
+                self.datas.append(buffer[start : start + n])
+            self.times.extend(log_times.tolist())
+            self._decode_pending()
+        else:
+            self._push_batch(batch, log_times)
+
+    def _decode_pending(self) -> None:
         if not self.datas:
             return
-        batch = decode_batch(self.datas, self.channel.msgtype, self.channel.encoding)
-        if batch is None:
-            for data, t in zip(self.datas, self.times, strict=True):
-                Handler.add(self, RawMessage(self.channel, t, data))
-        else:
-            n = len(self.datas)
-            log_times = np.asarray(self.times, dtype=np.int64)
-            columns: dict[str, Any] = {
-                "topic": [self.channel.topic] * n,
-                "log_time_ns": log_times,
-                "t_ns": batch.stamp_ns if batch.stamp_ns is not None else log_times,
-                "frame_id": batch.frame_id or [""] * n,
-            }
-            col = 0
-            for name in self.COLUMNS[self.modality]:
-                width = self.WIDTH.get(name, 1)
-                block = batch.values[:, col : col + width]
-                columns[name] = block if width > 1 else block[:, 0]
-                col += width
-            self.writer.add_columns(columns, n)
+        datas, times = self.datas, np.asarray(self.times, dtype=np.int64)
         self.datas, self.times = [], []
+        batch = decode_batch(datas, self.channel.msgtype, self.channel.encoding)
+        if batch is not None:
+            self._push_batch(batch, times)
+            return
+        rows = []
+        for data, t in zip(datas, times.tolist(), strict=True):
+            raw = RawMessage(self.channel, t, data)
+            msg = self.decoder.decode(self.channel, data)
+            try:
+                rows.append(self._keys(msg, raw) | self.func(msg))
+            except MessageError as err:
+                raise _message_error(self.path, raw, err) from None
+        self._push({name: [r[name] for r in rows] for name in rows[0]}, len(rows))
+
+    def _push_batch(self, batch: Batch, log_times: NDArray[np.int64]) -> None:
+        n = len(log_times)
+        columns: dict[str, Any] = {
+            "topic": [self.channel.topic] * n,
+            "log_time_ns": log_times,
+            "t_ns": batch.stamp_ns if batch.stamp_ns is not None else log_times,
+            "frame_id": batch.frame_id or [""] * n,
+        }
+        col = 0
+        for name in self.COLUMNS[self.modality]:
+            width = self.WIDTH.get(name, 1)
+            block = batch.values[:, col : col + width]
+            columns[name] = block if width > 1 else block[:, 0]
+            col += width
+        self._push(columns, n)
+
+    def _push(self, columns: dict[str, Any], n: int) -> None:
+        self.blocks.append(columns)
+        self.block_rows += n
+        if self.block_rows >= self.ROWS_PER_GROUP:
+            self._write_blocks()
+
+    def _write_blocks(self) -> None:
+        if not self.blocks:
+            return
+        merged = {name: _concat([b[name] for b in self.blocks]) for name in self.blocks[0]}
+        self.writer.add_columns(merged, self.block_rows)
+        self.blocks, self.block_rows = [], 0
 
     def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any]:
-        return self._keys(msg, raw) | self.func(msg)
+        row: dict[str, Any] = self._keys(msg, raw) | self.func(msg)
+        return row
 
     def finish(self) -> list[str]:
-        self.flush()
+        self._decode_pending()
+        self._write_blocks()
         return []
+
+
+def _concat(parts: list[Any]) -> Any:
+    """Concatenate column blocks: numpy when all are arrays, else one Python list."""
+    if all(isinstance(p, np.ndarray) for p in parts):
+        return np.concatenate(parts)
+    out: list[Any] = []
+    for part in parts:
+        out.extend(part.tolist() if isinstance(part, np.ndarray) else part)
+    return out
 
 
 class DepthPairer:

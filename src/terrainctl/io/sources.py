@@ -18,10 +18,19 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol, Self
 
+import numpy as np
 import yaml
 
 from terrainctl.errors import ReaderError
 from terrainctl.io.formats import Format, detect_format
+from terrainctl.io.mcap_chunks import (
+    OP_SCHEMA,
+    MessageBatch,
+    decompress,
+    message_batch,
+    parse_record,
+    walk_chunk,
+)
 
 
 def normalize_msgtype(name: str) -> str:
@@ -60,6 +69,29 @@ class RawMessage:
     sequence: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class ChunkMessages:
+    """The messages of one MCAP chunk as arrays (see :mod:`terrainctl.io.mcap_chunks`)."""
+
+    batch: MessageBatch
+    channels: dict[int, Channel]
+
+    def __len__(self) -> int:
+        return len(self.batch)
+
+    def expand(self) -> Iterator[RawMessage]:
+        """One RawMessage per message, in file order."""
+        b = self.batch
+        for i, cid in enumerate(b.channel_ids.tolist()):
+            yield RawMessage(
+                self.channels[cid],
+                int(b.log_times[i]),
+                b.data(i),
+                int(b.publish_times[i]),
+                int(b.sequences[i]),
+            )
+
+
 class Source(Protocol):
     """What every container reader offers."""
 
@@ -71,11 +103,13 @@ class Source(Protocol):
 
     def __exit__(self, *exc: object) -> None: ...
 
+    def items(self) -> Iterator[RawMessage | ChunkMessages]: ...
+
     def messages(self) -> Iterator[RawMessage]: ...
 
 
 class _Base:
-    """Shared context-manager plumbing; subclasses implement ``_messages``."""
+    """Shared context-manager plumbing; subclasses implement ``_items``."""
 
     format: Format
 
@@ -94,16 +128,27 @@ class _Base:
     ) -> None:
         return None
 
-    def messages(self) -> Iterator[RawMessage]:
-        """Yield every message in file order; library errors become ReaderError."""
+    def items(self) -> Iterator[RawMessage | ChunkMessages]:
+        """Yield messages in file order, whole MCAP chunks as :class:`ChunkMessages`.
+
+        Library errors become ReaderError naming the file.
+        """
         try:
-            yield from self._messages()
+            yield from self._items()
         except ReaderError:
             raise
-        except Exception as err:
+        except Exception as err:  # third-party readers raise anything
             raise ReaderError(_describe(self.path, err)) from err
 
-    def _messages(self) -> Iterator[RawMessage]:  # pragma: no cover - abstract
+    def messages(self) -> Iterator[RawMessage]:
+        """Yield every message in file order, one at a time."""
+        for item in self.items():
+            if isinstance(item, RawMessage):
+                yield item
+            else:
+                yield from item.expand()
+
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:  # pragma: no cover - abstract
         raise NotImplementedError
 
 
@@ -120,7 +165,7 @@ class Ros1Source(_Base):
 
     format = Format.ROS1
 
-    def _messages(self) -> Iterator[RawMessage]:
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         from rosbags.rosbag1 import Reader
 
         with Reader(self.path) as reader:
@@ -151,16 +196,22 @@ class McapSource(_Base):
 
     format = Format.MCAP
 
-    def _messages(self) -> Iterator[RawMessage]:
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         from mcap import records
         from mcap.stream_reader import StreamReader
 
         schemas: dict[int, records.Schema] = {}
         channels: dict[int, Channel] = {}
         with self.path.open("rb") as stream:
-            reader = StreamReader(stream, validate_crcs=True, record_size_limit=2**31)
+            reader = StreamReader(
+                stream, emit_chunks=True, validate_crcs=True, record_size_limit=2**31
+            )
             for record in reader.records:
-                if isinstance(record, records.Message):
+                if isinstance(record, records.Chunk):
+                    chunk = self._chunk(record, schemas, channels)
+                    if chunk is not None:
+                        yield chunk
+                elif isinstance(record, records.Message):
                     channel = channels.get(record.channel_id)
                     if channel is None:
                         msg = (
@@ -185,6 +236,29 @@ class McapSource(_Base):
                         topic = channels[cid].topic if cid in channels else f"<channel {cid}>"
                         counts[topic] = counts.get(topic, 0) + count
                     self.index_counts = counts
+
+    def _chunk(
+        self, record: Any, schemas: dict[int, Any], channels: dict[int, Channel]
+    ) -> ChunkMessages | None:
+        buf = decompress(record)
+        offsets, others = walk_chunk(buf)
+        for opcode, content in others:
+            inner = parse_record(opcode, content)
+            if opcode == OP_SCHEMA:
+                schemas[inner.id] = inner
+            else:
+                channels[inner.id] = _mcap_channel(inner, schemas.get(inner.schema_id))
+        if not len(offsets):
+            return None
+        batch = message_batch(buf, offsets)
+        unknown = set(np.unique(batch.channel_ids).tolist()) - set(channels)
+        if unknown:
+            msg = (
+                f"{self.path}: messages on channel(s) {sorted(unknown)} that are never "
+                "defined; the file is malformed"
+            )
+            raise ReaderError(msg)
+        return ChunkMessages(batch, dict(channels))
 
 
 _MCAP_SCHEMA_FORMAT = {
@@ -220,7 +294,7 @@ class Sqlite3Source(_Base):
 
     format = Format.SQLITE3
 
-    def _messages(self) -> Iterator[RawMessage]:
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         uri = f"file:{self.path.resolve()}?mode=ro&immutable=1"
         conn = sqlite3.connect(uri, uri=True)
         try:
@@ -278,7 +352,7 @@ class Ros2DirSource(_Base):
 
     format = Format.ROS2_DIR
 
-    def _messages(self) -> Iterator[RawMessage]:
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         info = _read_metadata(self.path)
         if info.get("compression_mode") or info.get("compression_format"):
             msg = (
@@ -299,7 +373,7 @@ class Ros2DirSource(_Base):
                 raise ReaderError(msg)
             reader = open_source(storage)
             with reader:
-                yield from reader.messages()
+                yield from reader.items()
 
 
 def _read_metadata(path: Path) -> dict[str, Any]:

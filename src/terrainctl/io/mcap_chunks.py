@@ -1,0 +1,144 @@
+"""MCAP chunks parsed in bulk: one decompressed buffer and the offsets of its messages.
+
+mcap's stream reader builds one Python object per record, which dominates the cost of
+reading small fixed-layout messages. Here a chunk is decompressed once (zstd / lz4, CRC
+checked as mcap does) and only the record headers are walked; Message fields are then
+gathered with numpy from the offsets. Schema and Channel records inside a chunk are rare
+and are parsed with mcap's own record classes.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass
+from io import BytesIO
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+MESSAGE_HEADER = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
+
+
+@dataclass(frozen=True, slots=True)
+class MessageBatch:
+    """The messages of one chunk, in file order; ``data`` of message i is
+    ``buffer[starts[i] : starts[i] + lengths[i]]``."""
+
+    buffer: bytes
+    channel_ids: NDArray[np.int64]
+    log_times: NDArray[np.int64]
+    publish_times: NDArray[np.int64]
+    sequences: NDArray[np.int64]
+    starts: NDArray[np.int64]
+    lengths: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def data(self, i: int) -> bytes:
+        """Serialized bytes of message ``i``."""
+        start = int(self.starts[i])
+        return self.buffer[start : start + int(self.lengths[i])]
+
+
+def decompress(chunk: Any) -> bytes:
+    """The uncompressed records of an mcap ``Chunk`` record, CRC-checked."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        data: bytes = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        msg = f"unsupported chunk compression {chunk.compression!r}"
+        raise ValueError(msg)
+    if len(data) != chunk.uncompressed_size:
+        msg = f"chunk decompresses to {len(data)} bytes, header says {chunk.uncompressed_size}"
+        raise ValueError(msg)
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        msg = "chunk CRC mismatch"
+        raise ValueError(msg)
+    return data
+
+
+def _uniform_offsets(buf: bytes) -> NDArray[np.int64] | None:
+    """Record offsets when every record is a Message of the first record's length."""
+    size = len(buf)
+    if size < 9 or buf[0] != OP_MESSAGE:
+        return None
+    stride = 9 + struct.unpack_from("<Q", buf, 1)[0]
+    if stride <= 9 or size % stride:
+        return None
+    offsets = np.arange(0, size, stride, dtype=np.int64)
+    view = np.frombuffer(buf, dtype=np.uint8)
+    if np.any(view[offsets] != OP_MESSAGE):
+        return None
+    lengths = view[offsets[:, None] + np.arange(1, 9)].copy().view("<u8")[:, 0]
+    return offsets if np.all(lengths == stride - 9) else None
+
+
+def walk_chunk(buf: bytes) -> tuple[NDArray[np.int64], list[tuple[int, bytes]]]:
+    """Offsets of the Message records in ``buf`` and the other records as (opcode, content)."""
+    offsets = _uniform_offsets(buf)
+    if offsets is not None:
+        return offsets, []
+    found: list[int] = []
+    others: list[tuple[int, bytes]] = []
+    unpack = struct.Struct("<BQ").unpack_from
+    pos, end = 0, len(buf)
+    while pos < end:
+        if end - pos < 9:
+            msg = "chunk ends inside a record header"
+            raise ValueError(msg)
+        opcode, length = unpack(buf, pos)
+        if pos + 9 + length > end:
+            msg = "chunk record runs past the chunk end"
+            raise ValueError(msg)
+        if opcode == OP_MESSAGE:
+            found.append(pos)
+        elif opcode in (OP_SCHEMA, OP_CHANNEL):
+            others.append((opcode, buf[pos + 9 : pos + 9 + length]))
+        pos += 9 + length
+    return np.asarray(found, dtype=np.int64), others
+
+
+def message_batch(buf: bytes, offsets: NDArray[np.int64]) -> MessageBatch:
+    """Gather the Message fields at record ``offsets`` of ``buf``."""
+    view = np.frombuffer(buf, dtype=np.uint8)
+
+    def field(at: int, size: int, kind: str) -> NDArray[np.int64]:
+        idx = offsets[:, None] + (at + np.arange(size))
+        values: NDArray[Any] = view[idx].copy().view(kind)[:, 0]
+        return values.astype(np.int64)
+
+    lengths = field(1, 8, "<u8") - MESSAGE_HEADER
+    if np.any(lengths < 0):
+        msg = "Message record shorter than its fixed fields"
+        raise ValueError(msg)
+    return MessageBatch(
+        buffer=buf,
+        channel_ids=field(9, 2, "<u2"),
+        sequences=field(11, 4, "<u4"),
+        log_times=field(15, 8, "<u8"),
+        publish_times=field(23, 8, "<u8"),
+        starts=offsets + 9 + MESSAGE_HEADER,
+        lengths=lengths,
+    )
+
+
+def parse_record(opcode: int, content: bytes) -> Any:
+    """A Schema or Channel record from its content bytes, with mcap's record classes."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+
+    stream = ReadDataStream(BytesIO(content))
+    return Schema.read(stream) if opcode == OP_SCHEMA else Channel.read(stream)
