@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from io import BytesIO
 from typing import Any
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_STATISTICS = 0x03, 0x04, 0x05, 0x0B
 MESSAGE_HEADER = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
 
 
@@ -135,10 +136,64 @@ def message_batch(buf: bytes, offsets: NDArray[np.int64]) -> MessageBatch:
     )
 
 
-def parse_record(opcode: int, content: bytes) -> Any:
-    """A Schema or Channel record from its content bytes, with mcap's record classes."""
+OP_FOOTER, OP_CHUNK, OP_DATA_END = 0x02, 0x06, 0x0F
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
+    """Top-level records of an MCAP stream as (opcode, content), up to the Footer.
+
+    Checks the leading and trailing magic, record lengths against the file ``size`` and
+    the data-section CRC of the DataEnd record. Index records are read but not parsed, so
+    their cost does not grow with one Python object per indexed message.
+    """
+    if stream.read(8) != MAGIC:
+        msg = "no MCAP magic at the start"
+        raise ValueError(msg)
+    crc = zlib.crc32(MAGIC)
+    header = struct.Struct("<BQ")
+    pos = 8
+    while True:
+        head = stream.read(9)
+        if len(head) < 9:
+            msg = f"file ends at byte {pos} before the MCAP footer (truncated)"
+            raise ValueError(msg)
+        opcode, length = header.unpack(head)
+        if pos + 9 + length > size:
+            msg = f"record at byte {pos} claims {length} bytes, past the end of the file"
+            raise ValueError(msg)
+        content = stream.read(length)
+        if len(content) < length:
+            msg = f"file ends inside the record at byte {pos} (truncated)"
+            raise ValueError(msg)
+        if opcode == OP_DATA_END:
+            expected = struct.unpack_from("<I", content)[0] if length >= 4 else 0
+            if expected and expected != crc:
+                msg = "data section CRC mismatch"
+                raise ValueError(msg)
+        else:
+            crc = zlib.crc32(content, zlib.crc32(head, crc))
+        pos += 9 + length
+        yield opcode, content
+        if opcode == OP_FOOTER:
+            if stream.read(8) != MAGIC:
+                msg = "no MCAP magic after the footer"
+                raise ValueError(msg)
+            return
+
+
+def parse(opcode: int, content: bytes) -> Any:
+    """One record from its content bytes, with mcap's record classes."""
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Schema
+    from mcap.records import Channel, Chunk, Message, Schema, Statistics
 
     stream = ReadDataStream(BytesIO(content))
-    return Schema.read(stream) if opcode == OP_SCHEMA else Channel.read(stream)
+    if opcode == OP_MESSAGE:
+        return Message.read(stream, len(content))
+    readers: dict[int, Any] = {
+        OP_SCHEMA: Schema,
+        OP_CHANNEL: Channel,
+        OP_CHUNK: Chunk,
+        OP_STATISTICS: Statistics,
+    }
+    return readers[opcode].read(stream)

@@ -11,6 +11,7 @@ boundary, and re-raised as :class:`~terrainctl.errors.ReaderError` naming the fi
 
 from __future__ import annotations
 
+import os
 import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -24,11 +25,16 @@ import yaml
 from terrainctl.errors import ReaderError
 from terrainctl.io.formats import Format, detect_format
 from terrainctl.io.mcap_chunks import (
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_MESSAGE,
     OP_SCHEMA,
+    OP_STATISTICS,
     MessageBatch,
     decompress,
     message_batch,
-    parse_record,
+    parse,
+    read_records,
     walk_chunk,
 )
 
@@ -189,29 +195,25 @@ class Ros1Source(_Base):
 class McapSource(_Base):
     """Any MCAP file, read sequentially so every conformance layout variant works.
 
-    The non-seeking stream reader is used on purpose: mcap's seeking reader fails on
-    chunk indexes without repeated schemas/channels. Counts come from the Statistics
-    record when the file has one.
+    Records are read in file order (mcap's seeking reader fails on chunk indexes without
+    repeated schemas/channels); chunks are parsed in bulk (:mod:`mcap_chunks`). Counts
+    come from the Statistics record when the file has one.
     """
 
     format = Format.MCAP
 
     def _items(self) -> Iterator[RawMessage | ChunkMessages]:
-        from mcap import records
-        from mcap.stream_reader import StreamReader
-
-        schemas: dict[int, records.Schema] = {}
+        schemas: dict[int, Any] = {}
         channels: dict[int, Channel] = {}
         with self.path.open("rb") as stream:
-            reader = StreamReader(
-                stream, emit_chunks=True, validate_crcs=True, record_size_limit=2**31
-            )
-            for record in reader.records:
-                if isinstance(record, records.Chunk):
-                    chunk = self._chunk(record, schemas, channels)
+            size = os.fstat(stream.fileno()).st_size
+            for opcode, content in read_records(stream, size):
+                if opcode == OP_CHUNK:
+                    chunk = self._chunk(parse(opcode, content), schemas, channels)
                     if chunk is not None:
                         yield chunk
-                elif isinstance(record, records.Message):
+                elif opcode == OP_MESSAGE:
+                    record = parse(opcode, content)
                     channel = channels.get(record.channel_id)
                     if channel is None:
                         msg = (
@@ -220,19 +222,17 @@ class McapSource(_Base):
                         )
                         raise ReaderError(msg)
                     yield RawMessage(
-                        channel,
-                        record.log_time,
-                        record.data,
-                        record.publish_time,
-                        record.sequence,
+                        channel, record.log_time, record.data, record.publish_time, record.sequence
                     )
-                elif isinstance(record, records.Schema):
+                elif opcode == OP_SCHEMA:
+                    record = parse(opcode, content)
                     schemas[record.id] = record
-                elif isinstance(record, records.Channel):
+                elif opcode == OP_CHANNEL:
+                    record = parse(opcode, content)
                     channels[record.id] = _mcap_channel(record, schemas.get(record.schema_id))
-                elif isinstance(record, records.Statistics):
+                elif opcode == OP_STATISTICS:
                     counts: dict[str, int] = {}
-                    for cid, count in record.channel_message_counts.items():
+                    for cid, count in parse(opcode, content).channel_message_counts.items():
                         topic = channels[cid].topic if cid in channels else f"<channel {cid}>"
                         counts[topic] = counts.get(topic, 0) + count
                     self.index_counts = counts
@@ -243,7 +243,7 @@ class McapSource(_Base):
         buf = decompress(record)
         offsets, others = walk_chunk(buf)
         for opcode, content in others:
-            inner = parse_record(opcode, content)
+            inner = parse(opcode, content)
             if opcode == OP_SCHEMA:
                 schemas[inner.id] = inner
             else:
