@@ -121,13 +121,17 @@ def confidence_array(row: dict[str, Any]) -> NDArray[Any] | None:
 
 
 def writer_options(schema: pa.Schema) -> dict[str, Any]:
-    """Parquet options: zstd, and dictionary encoding only for string columns.
+    """Parquet options: zstd, except raw pixel/point payloads; dictionaries for strings only.
 
-    Dictionary-encoding float and binary columns costs more time than it saves space
-    (measured: half the write time of a 200,000-row ft table).
+    Measured on this project's benchmarks: dictionary-encoding float columns halves the
+    write speed of a 200,000-row ft table; zstd on float32 depth frames makes image
+    ingest ~5x slower for a 1.7x smaller file. Payloads are therefore stored uncompressed.
     """
     strings = [f.name for f in schema if pa.types.is_string(f.type)]
-    return {"compression": "zstd", "compression_level": 1, "use_dictionary": strings}
+    payloads = {f.name for f in schema if pa.types.is_large_binary(f.type)}
+    codecs = {f.name: "none" if f.name in payloads else "zstd" for f in schema}
+    levels = {f.name: 1 for f in schema if f.name not in payloads}
+    return {"compression": codecs, "compression_level": levels, "use_dictionary": strings}
 
 
 def atomic_path(final: Path) -> Path:
@@ -150,7 +154,7 @@ class TableWriter:
         constants: dict[str, str | None],
         *,
         rows_per_group: int = 65_536,
-        max_bytes: int = 64 * 2**20,
+        max_bytes: int = 32 * 2**20,
     ) -> None:
         self.final = final
         self.schema = modality_schema(modality)
@@ -170,8 +174,7 @@ class TableWriter:
         for name in self._own:
             value = row[name]
             if isinstance(value, np.ndarray):
-                value = value.tobytes()
-                self._bytes += len(value)
+                self._bytes += value.nbytes
             columns[name].append(value)
         self._buffered += 1
         if self._buffered >= self.rows_per_group or self._bytes >= self.max_bytes:
@@ -184,7 +187,7 @@ class TableWriter:
         arrays = []
         for field in self.schema:
             if field.name in self.constants:
-                arrays.append(pa.array([self.constants[field.name]] * n, field.type))
+                arrays.append(_constant(self.constants[field.name], field.type, n))
             else:
                 arrays.append(_column_array(columns[field.name], field.type))
         self._write(pa.Table.from_arrays(arrays, schema=self.schema))
@@ -198,10 +201,11 @@ class TableWriter:
         arrays = []
         for field in self.schema:
             if field.name in self.constants:
-                values: list[Any] = [self.constants[field.name]] * n
+                arrays.append(_constant(self.constants[field.name], field.type, n))
+            elif pa.types.is_large_binary(field.type):
+                arrays.append(_payload_array(self._columns[field.name]))
             else:
-                values = self._columns[field.name]
-            arrays.append(pa.array(values, field.type))
+                arrays.append(pa.array(self._columns[field.name], field.type))
         self._write(pa.Table.from_arrays(arrays, schema=self.schema))
         self.rows += n
         self._columns = {name: [] for name in self.schema.names}
@@ -231,6 +235,28 @@ class TableWriter:
         if self._writer is not None:
             self._writer.close()
         self._tmp.unlink(missing_ok=True)
+
+
+def _constant(value: Any, typ: pa.DataType, n: int) -> pa.Array:
+    """A column of ``n`` copies of ``value``."""
+    return pa.repeat(pa.scalar(value, typ), n)
+
+
+def _payload_array(values: list[Any]) -> pa.Array:
+    """large_binary column from numpy arrays (or None) with one copy: concatenated bytes."""
+    sizes = np.fromiter((0 if v is None else v.nbytes for v in values), np.int64, len(values))
+    offsets = np.zeros(len(values) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    present = [np.ascontiguousarray(v).reshape(-1).view(np.uint8) for v in values if v is not None]
+    data = np.concatenate(present) if present else np.zeros(0, dtype=np.uint8)
+    validity = None
+    if len(present) < len(values):
+        mask = np.fromiter((v is not None for v in values), bool, len(values))
+        validity = pa.array(mask).buffers()[1]
+    return pa.LargeBinaryArray.from_buffers(
+        pa.large_binary(), len(values), [validity, pa.py_buffer(offsets), pa.py_buffer(data)],
+        null_count=len(values) - len(present),
+    )  # fmt: skip
 
 
 def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
