@@ -99,6 +99,8 @@ def test_usage_errors(tmp_path: Path) -> None:
     assert code == 2 and "unknown modality 'force'" in message
     code, _, message = _invoke("ingest", str(tmp_path / "missing"), "-o", str(tmp_path / "o"))
     assert code == 2 and "no such file or directory" in message
+    code, _, message = _invoke("ingest", str(DATASET), "-o", str(tmp_path), "--ros-distro", "x")
+    assert code == 2 and "--ros-distro 'x' is not one of humble" in message
 
 
 def test_topic_override_takes_only_that_topic(tmp_path: Path) -> None:

@@ -126,6 +126,13 @@ def ingest(
     force: Annotated[
         bool, typer.Option("--force", help="Redo recordings whose source hash is unchanged.")
     ] = False,
+    ros_distro: Annotated[
+        str | None,
+        typer.Option(
+            "--ros-distro",
+            help="ROS 2 typestore for files that store no message definitions [default: humble].",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -145,7 +152,7 @@ def ingest(
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
         summary = run_ingest(
             dataset, output, topic_overrides=overrides, keep_going=keep_going, force=force,
-            progress=_RichProgress(bars),
+            ros_distro=ros_distro, progress=_RichProgress(bars),
         )  # fmt: skip
     if as_json:
         sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")

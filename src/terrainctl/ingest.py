@@ -201,6 +201,7 @@ def ingest(
     topic_overrides: dict[str, str] | None = None,
     keep_going: bool = False,
     force: bool = False,
+    ros_distro: str | None = None,
     progress: IngestProgress | None = None,
 ) -> IngestSummary:
     """Ingest every recording of ``dataset`` into ``captures``; see the module docstring.
@@ -209,7 +210,8 @@ def ingest(
     listed in the summary (and ``recordings.parquet``) instead.
     """
     specs = discover(dataset)
-    config = load_config(dataset if dataset.is_dir() else dataset.parent, topic_overrides)
+    root = dataset if dataset.is_dir() else dataset.parent
+    config = load_config(root, topic_overrides, ros_distro)
     try:
         captures.mkdir(parents=True, exist_ok=True)
     except OSError as err:

@@ -20,6 +20,7 @@ from typing import Any
 import jsonschema
 
 from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.decode import ROS2_DISTROS
 from terrainctl.io.formats import LOG_SUFFIXES, sniff_format
 
 MANIFEST_COLUMNS = ("file", "label", "start", "end", "split", "group")
@@ -87,8 +88,11 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(msg) from None
 
 
-def load_config(root: Path, overrides: dict[str, str] | None = None) -> DatasetConfig:
-    """``terrainctl.toml`` at the dataset root (if any), with ``--topic`` overrides on top."""
+def load_config(
+    root: Path, overrides: dict[str, str] | None = None, ros_distro: str | None = None
+) -> DatasetConfig:
+    """``terrainctl.toml`` at the dataset root (if any), with ``--topic`` / ``--ros-distro``
+    overrides on top."""
     doc: dict[str, Any] = {}
     path = root / "terrainctl.toml"
     if root.is_dir() and path.is_file():
@@ -97,9 +101,12 @@ def load_config(root: Path, overrides: dict[str, str] | None = None) -> DatasetC
     topics = dict(doc.get("topics", {}))
     topics.update(overrides or {})
     parquet = doc.get("parquet", {})
+    if ros_distro is not None and ros_distro not in ROS2_DISTROS:
+        msg = f"--ros-distro {ros_distro!r} is not one of {', '.join(ROS2_DISTROS)}"
+        raise ConfigError(msg)
     return DatasetConfig(
         topics=topics,
-        ros_distro=doc.get("ros_distro", "humble"),
+        ros_distro=ros_distro or doc.get("ros_distro", "humble"),
         parquet_modality=parquet.get("modality"),
         parquet_columns=dict(parquet.get("columns", {})),
     )
