@@ -100,3 +100,18 @@ def test_console_script_prints_one_line_and_exits_non_zero(tmp_path: Path) -> No
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "cut.bag" in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_sqlite_bag_without_stored_definitions_uses_the_distro_typestore(tmp_path: Path) -> None:
+    import sqlite3
+
+    old = tmp_path / "old.db3"
+    old.write_bytes((DATASET / "grass" / "bare.db3").read_bytes())
+    with sqlite3.connect(old) as conn:
+        conn.execute("DROP TABLE message_definitions")
+    summary = ingest(old, tmp_path / "out", ros_distro="jazzy")
+    (row,) = summary.recordings
+    assert row["error"] is None
+    assert dict(row["tables"]) == {
+        "camera_info": 2, "cloud": 4, "depth": 7, "ft": 25, "imu": 10, "joints": 6, "rgb": 8,
+    }  # fmt: skip
