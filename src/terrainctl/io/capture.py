@@ -14,6 +14,7 @@ from terrainctl.io import messages as conv
 from terrainctl.io.dataset import DatasetConfig, RecordingSpec
 from terrainctl.io.decode import Decoder
 from terrainctl.io.formats import Format
+from terrainctl.io.records import Channel, ChunkMessages, RawMessage
 from terrainctl.io.routing import (
     TYPE_MODALITY,
     BulkHandler,
@@ -25,7 +26,7 @@ from terrainctl.io.routing import (
     RgbHandler,
     RowHandler,
 )
-from terrainctl.io.sources import Channel, ChunkMessages, RawMessage, open_source
+from terrainctl.io.sources import open_source
 from terrainctl.io.tables import TableWriter
 
 Advance = Callable[[int, int | None], None]

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
     from rosbags.typesys.store import Typestore
 
-    from terrainctl.io.sources import Channel
+    from terrainctl.io.records import Channel
 
 ROS2_DISTROS = ("humble", "iron", "jazzy", "kilted", "foxy", "galactic")
 

@@ -20,7 +20,7 @@ from terrainctl.io import messages as conv
 from terrainctl.io.bulk import Batch, decode_batch, decode_fixed
 from terrainctl.io.decode import Decoder
 from terrainctl.io.pointcloud import cloud_points
-from terrainctl.io.sources import Channel, RawMessage
+from terrainctl.io.records import Channel, RawMessage
 from terrainctl.io.tables import TableWriter
 
 TYPE_MODALITY: dict[str, str] = {

@@ -14,10 +14,9 @@ from __future__ import annotations
 import os
 import sqlite3
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol, Self
+from typing import Any, Self
 
 import numpy as np
 import yaml
@@ -30,88 +29,13 @@ from terrainctl.io.mcap_chunks import (
     OP_MESSAGE,
     OP_SCHEMA,
     OP_STATISTICS,
-    MessageBatch,
     decompress,
     message_batch,
     parse,
     read_records,
     walk_chunk,
 )
-
-
-def normalize_msgtype(name: str) -> str:
-    """``sensor_msgs/Imu`` → ``sensor_msgs/msg/Imu``; ROS2 names pass unchanged."""
-    parts = name.split("/")
-    if len(parts) == 2:
-        return f"{parts[0]}/msg/{parts[1]}"
-    return name
-
-
-@dataclass(frozen=True)
-class Channel:
-    """One topic connection of a container.
-
-    ``encoding`` is the message serialization (``cdr``, ``ros1``, ``json``, ...);
-    ``msgdef`` the type definition stored in the file (``""`` when it stores none) in
-    ``msgdef_format`` (``msg``, ``idl``, ``jsonschema`` or ``""``).
-    """
-
-    id: int
-    topic: str
-    msgtype: str
-    encoding: str
-    msgdef: str = ""
-    msgdef_format: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class RawMessage:
-    """One undecoded message: its channel, log time (int ns) and serialized bytes."""
-
-    channel: Channel
-    log_time_ns: int
-    data: bytes
-    publish_time_ns: int = 0
-    sequence: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class ChunkMessages:
-    """The messages of one MCAP chunk as arrays (see :mod:`terrainctl.io.mcap_chunks`)."""
-
-    batch: MessageBatch
-    channels: dict[int, Channel]
-
-    def __len__(self) -> int:
-        return len(self.batch)
-
-    def expand(self) -> Iterator[RawMessage]:
-        """One RawMessage per message, in file order."""
-        b = self.batch
-        for i, cid in enumerate(b.channel_ids.tolist()):
-            yield RawMessage(
-                self.channels[cid],
-                int(b.log_times[i]),
-                b.data(i),
-                int(b.publish_times[i]),
-                int(b.sequences[i]),
-            )
-
-
-class Source(Protocol):
-    """What every container reader offers."""
-
-    path: Path
-    format: Format
-    index_counts: dict[str, int] | None
-
-    def __enter__(self) -> Self: ...
-
-    def __exit__(self, *exc: object) -> None: ...
-
-    def items(self) -> Iterator[RawMessage | ChunkMessages]: ...
-
-    def messages(self) -> Iterator[RawMessage]: ...
+from terrainctl.io.records import Channel, ChunkMessages, RawMessage, normalize_msgtype
 
 
 class _Base:
