@@ -8,10 +8,18 @@ Two workloads, generated once and cached under ``benchmarks/out/`` (git-ignored)
     writes Parquet). Reported in messages per second.
 
 (b) Images: a ROS2 MCAP bag of 320x240 16UC1 depth images plus confidence maps with the same
-    header stamps, at 30 Hz. Contenders: the container's raw read rate (``mcap``'s
-    ``NonSeekingReader.iter_messages()``, payload bytes summed, nothing decoded), against
-    ``ingest``. Reported in MB/s of message payload (1 MB = 10**6 bytes). The peak RSS of each
-    is measured in a fresh child process per measurement.
+    header stamps, at 30 Hz. Contenders: two raw reads that decode nothing and sum payload
+    bytes (``mcap``'s ``NonSeekingReader.iter_messages()`` and a plain rosbags
+    ``AnyReader([path]).messages()`` loop), against ``ingest``. Reported in MB/s of message
+    payload (1 MB = 10**6 bytes).
+
+(b') Peak RSS, each measured in a fresh child process: ingest of that bag and of a 5x larger
+    bag from the same generator (does peak memory grow with the bag?), the raw read, and
+    the import and interpreter floors.
+
+(b'') Where the time goes: in-process timings of the passes over the depth bag (file read,
+    sha256, terrainctl's own container pass, numpy decode, Parquet write, full ingest), each
+    once with the file's pages evicted from the page cache first ("cold-ish") and once warm.
 
 Every repeat runs each contender once, the order flipping from one repeat to the next; one
 untimed warm-up run of each precedes the repeats. Medians and ratios of medians are
@@ -24,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import importlib.metadata
 import json
+import mmap
 import os
 import platform
 import shutil
@@ -41,6 +51,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 from mcap.reader import NonSeekingReader
 from numpy.typing import NDArray
@@ -52,6 +63,11 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.io.dataset import content_sha256  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.io.sources import (  # type: ignore[import-untyped, unused-ignore]
+    ChunkMessages,
+    open_source,
+)
 
 BENCH_DIR = Path(__file__).resolve().parent
 OUT_DIR = BENCH_DIR / "out"
@@ -67,12 +83,13 @@ IMAGE_RATE_HZ = 30.0
 IMAGE_H, IMAGE_W = 240, 320
 T0_NS = 1_700_000_000 * 1_000_000_000
 
-FULL = {"n_ft": 200_000, "n_images": 200, "repeat": 5}
-QUICK = {"n_ft": 20_000, "n_images": 40, "repeat": 2}
+FULL = {"n_ft": 200_000, "n_images": 200, "n_images_large": 1000, "repeat": 5}
+QUICK = {"n_ft": 20_000, "n_images": 40, "n_images_large": 200, "repeat": 2}
 TARGET_FT_RATIO = 5.0  # terrainctl msg/s over the AnyReader loop's
-TARGET_IMAGE_RATIO = 0.70  # terrainctl MB/s over the raw container read rate
+TARGET_IMAGE_RATIO = 0.70  # terrainctl MB/s over the raw container read rate (NonSeekingReader)
+PAYLOAD_ROW_GROUP_BYTES = 32 * 2**20  # the write floor's row groups, like terrainctl's cap
 
-Contender = Callable[[], tuple[float, int]]  # () -> (seconds, result)
+Contender = Callable[[], tuple[float, Any]]  # () -> (seconds, result)
 
 
 # --------------------------------------------------------------------------- generation
@@ -210,6 +227,13 @@ def write_depth_bag(bag: Path, n: int, typestore: Typestore) -> None:
             writer.write(conf_conn, stamp + 6_000_000, raw_conf)
 
 
+def depth_bag(n: int, typestore: Typestore) -> Path:
+    """The cached ``.mcap`` file of the ``n``-image depth bag (written on first use)."""
+    params = {"version": GENERATOR_VERSION, "n": n, "rate_hz": IMAGE_RATE_HZ,
+              "size": [IMAGE_W, IMAGE_H]}  # fmt: skip
+    return _cached_bag(f"depth_{n}", params, lambda bag: write_depth_bag(bag, n, typestore))
+
+
 # --------------------------------------------------------------------------- contenders
 
 
@@ -250,6 +274,15 @@ def raw_mcap_payload(path: Path) -> int:
     return total
 
 
+def anyreader_payload(path: Path) -> int:
+    """Baseline (b): the plain rosbags raw read, ``len(rawdata)`` summed, nothing deserialized."""
+    total = 0
+    with AnyReader([path]) as reader:
+        for _conn, _log_time, rawdata in reader.messages():
+            total += len(rawdata)
+    return total
+
+
 def terrainctl_ingest(path: Path, captures: Path, expected: int) -> int:
     """Run ``ingest(path, captures, force=True)``; its message count, or IngestFailedError."""
     try:
@@ -277,10 +310,10 @@ def scratch_dir() -> Any:
         shutil.rmtree(path, ignore_errors=True)
 
 
-def timed(func: Callable[[], int]) -> Contender:
+def timed(func: Callable[[], Any]) -> Contender:
     """A contender that times the whole call of ``func``."""
 
-    def run() -> tuple[float, int]:
+    def run() -> tuple[float, Any]:
         start = time.perf_counter()
         result = func()
         return time.perf_counter() - start, result
@@ -385,10 +418,13 @@ print(json.dumps({"import_s": t1 - t0, "run_s": t2 - t1, "payload_bytes": total}
 
 IMPORT_CHILD = "import terrainctl.ingest"
 PASS_CHILD = "pass"
-# name -> (code, argv templates); measured in this order, reversed every other repeat
+# name -> (code, argv templates); measured in this order, reversed every other repeat.
+# {small} is the (b) depth bag, {large} the bag with n_images_large images.
 RSS_CHILDREN: dict[str, tuple[str, tuple[str, ...]]] = {
-    "ingest": (INGEST_CHILD, ("{path}", "{captures}")),
-    "raw_read": (RAW_CHILD, ("{path}",)),
+    "ingest": (INGEST_CHILD, ("{small}", "{captures}")),
+    "ingest_large": (INGEST_CHILD, ("{large}", "{captures}")),
+    "raw_read": (RAW_CHILD, ("{small}",)),
+    "raw_read_large": (RAW_CHILD, ("{large}",)),
     "import_only": (IMPORT_CHILD, ()),
     "python_only": (PASS_CHILD, ()),
 }
@@ -458,8 +494,14 @@ def child_error(run: ChildRun, expected: int | None) -> str | None:
     return None
 
 
-def measure_rss(path: Path, expected: int, repeat: int, console: Console) -> dict[str, Any]:
-    """Peak RSS of ingest, the raw read, importing terrainctl and bare Python; a child each."""
+def measure_rss(
+    small: Path, large: Path, expected: dict[str, int], repeat: int, console: Console
+) -> dict[str, Any]:
+    """Peak RSS of ingest and the raw read of both bags, importing terrainctl and bare Python.
+
+    One fresh child process per measurement; ``expected`` maps the ingest children to the
+    message count their bag holds.
+    """
     runs: dict[str, list[ChildRun]] = {name: [] for name in RSS_CHILDREN}
     errors: dict[str, str] = {}
     for r in range(repeat):
@@ -469,8 +511,9 @@ def measure_rss(path: Path, expected: int, repeat: int, console: Console) -> dic
                 continue
             with scratch_dir() as captures:
                 code, args = RSS_CHILDREN[name]
-                run = run_child(code, *(a.format(path=path, captures=captures) for a in args))
-            problem = child_error(run, expected if name == "ingest" else None)
+                argv = (a.format(small=small, large=large, captures=captures) for a in args)
+                run = run_child(code, *argv)
+            problem = child_error(run, expected.get(name))
             if problem is not None:
                 errors[name] = problem
                 console.print(f"  [red]rss {name}: {problem}[/red]")
@@ -481,6 +524,234 @@ def measure_rss(path: Path, expected: int, repeat: int, console: Console) -> dic
             + ", ".join(f"{n} {v[-1].maxrss_mib:.0f} MiB" for n, v in runs.items() if v)
         )
     return {"runs": {k: [asdict(x) for x in v] for k, v in runs.items()}, "errors": errors}
+
+
+# --------------------------------------------------------------------------- where the time goes
+
+
+def evict_from_page_cache(path: Path) -> bool:
+    """Ask the kernel to drop the file's cached pages (``posix_fadvise`` DONTNEED).
+
+    Affects only this file; False where the call does not exist (macOS). The pages are
+    clean, so the kernel may drop them all; ``page_cache_fraction`` checks that it did.
+    """
+    if not hasattr(os, "posix_fadvise"):
+        return False
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(fd)
+    return True
+
+
+def page_cache_fraction(path: Path) -> float | None:
+    """Fraction of the file's pages in the page cache (Linux ``mincore``), None if unknown."""
+    size = path.stat().st_size
+    if not sys.platform.startswith("linux") or size == 0:
+        return None
+    pages = (size + mmap.PAGESIZE - 1) // mmap.PAGESIZE
+    vec = (ctypes.c_ubyte * pages)()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        with path.open("rb") as stream, mmap.mmap(
+            stream.fileno(), size, prot=mmap.PROT_READ
+        ) as mapped:
+            view = np.frombuffer(mapped, dtype=np.uint8)
+            rc = libc.mincore(ctypes.c_void_p(view.ctypes.data), ctypes.c_size_t(size), vec)
+            del view  # the mapping cannot close while a view of it exists
+    except (OSError, AttributeError, ValueError):
+        return None
+    if rc != 0:
+        return None
+    return float(np.count_nonzero(np.frombuffer(vec, dtype=np.uint8) & 1)) / pages
+
+
+def read_file_bytes(path: Path) -> int:
+    """Floor of any pass over the file: read it in 4 MiB blocks into one reused buffer."""
+    buffer = bytearray(4 * 2**20)
+    total = 0
+    with path.open("rb", buffering=0) as stream:
+        while n := stream.readinto(buffer):
+            total += n
+    return total
+
+
+def source_payload(path: Path) -> int:
+    """terrainctl's own container pass, ``open_source(path).items()``: payload bytes, no decoding."""
+    total = 0
+    with open_source(path) as source:
+        for item in source.items():
+            if isinstance(item, ChunkMessages):
+                total += int(item.batch.lengths.sum())
+            else:
+                total += len(item.data)
+    return total
+
+
+def depth_frames(
+    path: Path, typestore: Typestore
+) -> tuple[list[int], list[NDArray[np.uint16]], list[NDArray[np.uint16]]]:
+    """Stamps, depth and confidence pixels of the depth bag, decoded by rosbags (untimed)."""
+    stamps: list[int] = []
+    frames: dict[str, list[NDArray[np.uint16]]] = {DEPTH_TOPIC: [], CONF_TOPIC: []}
+    with AnyReader([path], default_typestore=typestore) as reader:
+        for conn, _t, raw in reader.messages():
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            pixels = np.frombuffer(msg.data, dtype="<u2").reshape(msg.height, msg.width)
+            frames[conn.topic].append(pixels)
+            if conn.topic == DEPTH_TOPIC:
+                stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+    return stamps, frames[DEPTH_TOPIC], frames[CONF_TOPIC]
+
+
+def decode_floor(frames: list[NDArray[np.uint16]]) -> list[NDArray[np.float32]]:
+    """uint16 mm → float32 metres with NaN for 0, frame by frame: terrainctl's arithmetic."""
+    out = []
+    for pixels in frames:
+        depth = pixels.astype(np.float32) * np.float32(0.001)
+        depth[pixels == 0] = np.nan
+        out.append(depth)
+    return out
+
+
+def _binary_column(arrays: list[NDArray[Any]]) -> pa.Array:
+    """A large_binary column holding each array's bytes, built with one copy."""
+    sizes = np.fromiter((a.nbytes for a in arrays), np.int64, len(arrays))
+    offsets = np.zeros(len(arrays) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    data = np.concatenate([a.reshape(-1).view(np.uint8) for a in arrays])
+    return pa.LargeBinaryArray.from_buffers(
+        pa.large_binary(), len(arrays), [None, pa.py_buffer(offsets), pa.py_buffer(data)]
+    )
+
+
+def write_floor(
+    out: Path,
+    stamps: list[int],
+    depth: list[NDArray[np.float32]],
+    confidence: list[NDArray[np.uint16]],
+) -> int:
+    """Write t_ns, float32 depth and uint16 confidence uncompressed to Parquet; file bytes."""
+    table = pa.table(
+        {
+            "t_ns": pa.array(stamps, pa.int64()),
+            "depth": _binary_column(depth),
+            "confidence": _binary_column(confidence),
+        }
+    )
+    row_bytes = depth[0].nbytes + confidence[0].nbytes
+    rows = max(1, PAYLOAD_ROW_GROUP_BYTES // row_bytes)
+    pq.write_table(table, out, compression="none", use_dictionary=False, row_group_size=rows)
+    return out.stat().st_size
+
+
+def _dir_bytes(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+
+
+# name -> (label, reads the bag file); the order of the rows in the report
+STAGES: dict[str, tuple[str, bool]] = {
+    "file_read": ("read the file's bytes (4 MiB readinto)", True),
+    "sha256": ("sha256 of the file (content_sha256)", True),
+    "source_pass": ("terrainctl container pass (open_source .items())", True),
+    "decode": ("decode depth u16 mm -> f32 m (numpy, in memory)", False),
+    "write": ("write Parquet f32 depth + u16 conf (pyarrow)", False),
+    "ingest": ("full ingest (+ Parquet)", True),
+}
+
+
+def stage_breakdown(
+    path: Path, payload: int, n_images: int, typestore: Typestore, repeat: int, console: Console
+) -> dict[str, Any]:
+    """(b''): each pass over the depth bag timed in-process, cold-ish and warm, per repeat.
+
+    A stage that reads the bag runs twice per repeat: once right after the file's pages
+    were evicted from the page cache (cold-ish: on a VM the virtual disk may still be
+    served from the host's cache), then again at once (warm). The decode and write stages
+    work on data already in memory and run once. The order of the stages flips from one
+    repeat to the next, as elsewhere; one untimed warm-up of each comes first.
+    """
+    stamps, depth_u16, conf_u16 = depth_frames(path, typestore)
+    decoded = decode_floor(depth_u16)
+    file_bytes = path.stat().st_size
+    reference_sha = content_sha256(path)
+    facts: dict[str, Any] = {
+        "file_bytes": file_bytes,
+        "payload_bytes": payload,
+        "depth_u16_bytes": sum(a.nbytes for a in depth_u16),
+        "depth_f32_bytes": sum(a.nbytes for a in decoded),
+        "confidence_bytes": sum(a.nbytes for a in conf_u16),
+    }
+
+    def check(name: str, value: Any) -> None:
+        wanted = {"file_read": file_bytes, "sha256": reference_sha, "source_pass": payload}
+        if name in wanted and value != wanted[name]:
+            msg = f"{name} returned {value!r}, expected {wanted[name]!r}"
+            raise IngestFailedError(msg)
+
+    def write_stage() -> tuple[float, Any]:  # the file's removal is not timed
+        with scratch_dir() as out:
+            start = time.perf_counter()
+            size = write_floor(out / "depth.parquet", stamps, decoded, conf_u16)
+            return time.perf_counter() - start, size
+
+    def ingest_stage() -> tuple[float, Any]:  # nor is the removal of the captures
+        with scratch_dir() as captures:
+            start = time.perf_counter()
+            terrainctl_ingest(path, captures, 2 * n_images)
+            return time.perf_counter() - start, _dir_bytes(captures)
+
+    stages: dict[str, Callable[[], tuple[float, Any]]] = {
+        "file_read": timed(lambda: read_file_bytes(path)),
+        "sha256": timed(lambda: content_sha256(path)),
+        "source_pass": timed(lambda: source_payload(path)),
+        "decode": timed(lambda: len(decode_floor(depth_u16))),
+        "write": write_stage,
+        "ingest": ingest_stage,
+    }
+    record: dict[str, dict[str, Any]] = {
+        name: {"cold_s": [], "warm_s": [], "resident_after_evict": []} for name in stages
+    }
+    errors: dict[str, str] = {}
+    for name, func in stages.items():  # warm-up, and the output sizes
+        try:
+            value = func()[1]
+            check(name, value)
+        except Exception as err:  # reported; the other stages go on
+            errors[name] = str(err) if isinstance(err, IngestFailedError) else repr(err)
+            console.print(f"  [red](b'') {name}: {errors[name]}[/red]")
+            continue
+        if name == "write":
+            facts["write_floor_file_bytes"] = value
+        elif name == "ingest":
+            facts["ingest_output_bytes"] = value
+    names = list(stages)
+    for r in range(repeat):
+        order = names if r % 2 == 0 else names[::-1]
+        parts = []
+        for name in order:
+            if name in errors:
+                continue
+            func, rec, reads_file = stages[name], record[name], STAGES[name][1]
+            try:
+                if reads_file:
+                    evict_from_page_cache(path)
+                    rec["resident_after_evict"].append(page_cache_fraction(path))
+                    elapsed, value = func()
+                    check(name, value)
+                    rec["cold_s"].append(elapsed)
+                elapsed, value = func()
+                check(name, value)
+                rec["warm_s"].append(elapsed)
+            except Exception as err:  # reported; the other stages go on
+                errors[name] = str(err) if isinstance(err, IngestFailedError) else repr(err)
+                console.print(f"  [red](b'') {name}: {errors[name]}[/red]")
+                continue
+            cold = f"{1e3 * rec['cold_s'][-1]:.1f}/" if reads_file else ""
+            parts.append(f"{name} {cold}{1e3 * rec['warm_s'][-1]:.1f}")
+        console.print(f"  (b'') repeat {r + 1}/{repeat} (ms, cold-ish/warm): " + ", ".join(parts))
+    return {"stages": record, "facts": facts, "errors": errors}
 
 
 # --------------------------------------------------------------------------- checks

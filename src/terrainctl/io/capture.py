@@ -117,7 +117,11 @@ class _Router:
             return CloudHandler(path, dec, writer)
         if modality == "rgb":
             return RgbHandler(path, dec, writer)
-        func = {"joints": conv.joints_row, "camera_info": conv.camera_info_row}[modality]
+        func = {
+            "joints": conv.joints_row,
+            "camera_info": conv.camera_info_row,
+            "gait": conv.gait_row,
+        }[modality]
         return RowHandler(path, dec, writer, func)
 
     def disable(self, topic: str) -> None:

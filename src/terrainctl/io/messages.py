@@ -95,6 +95,11 @@ def camera_info_row(msg: Any) -> Row:
     }
 
 
+def gait_row(msg: Any) -> Row:
+    """terrainctl_msgs/GaitEvent → event name, step/cycle index, leg (-1 = body)."""
+    return {"event": str(msg.event), "index": int(msg.index), "leg": int(msg.leg)}
+
+
 # encoding → (dtype, channels)
 IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
     "rgb8": ("u1", 3), "bgr8": ("u1", 3), "rgba8": ("u1", 4), "bgra8": ("u1", 4),

@@ -32,8 +32,11 @@ TYPE_MODALITY: dict[str, str] = {
     "sensor_msgs/msg/CompressedImage": "rgb",
     "sensor_msgs/msg/PointCloud2": "cloud",
     "sensor_msgs/msg/CameraInfo": "camera_info",
+    "terrainctl_msgs/msg/GaitEvent": "gait",
 }
-TOPIC_MODALITIES = ("ft", "imu", "joints", "depth", "confidence", "cloud", "rgb", "camera_info")
+TOPIC_MODALITIES = (
+    "ft", "imu", "joints", "depth", "confidence", "cloud", "rgb", "camera_info", "gait",
+)  # fmt: skip
 
 WriterFactory = Callable[[str], TableWriter]
 BULK_BATCH = 8192

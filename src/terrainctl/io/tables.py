@@ -69,6 +69,11 @@ MODALITY_FIELDS: dict[str, list[pa.Field]] = {
         pa.field("rgb", pa.large_binary()),
         pa.field("source_encoding", pa.string()),
     ],
+    "gait": [
+        pa.field("event", pa.string()),
+        pa.field("index", pa.int64()),
+        pa.field("leg", pa.int32()),
+    ],
     "camera_info": [
         pa.field("height", pa.int32()),
         pa.field("width", pa.int32()),

@@ -1,0 +1,28 @@
+"""The simulated robot world: terrain models that produce sensor streams (pure numpy).
+
+Each preset is a generator ``generate(seed, scale) -> Iterator[SynthRecording]``, listed
+in :data:`PRESETS`; :mod:`terrainctl.io.synth_writer` writes what it yields as log files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from importlib import import_module
+
+from terrainctl.synthetic.streams import Stream, SynthRecording
+
+Preset = Callable[[int, str], Iterator[SynthRecording]]
+SCALES = ("small", "paper")
+
+# preset name → "module:function" (imported on use, so the CLI starts fast)
+PRESETS: dict[str, str] = {}
+
+
+def load_preset(name: str) -> Preset:
+    """The generator function of preset ``name``."""
+    module, func = PRESETS[name].split(":")
+    preset: Preset = getattr(import_module(module), func)
+    return preset
+
+
+__all__ = ["PRESETS", "SCALES", "Preset", "Stream", "SynthRecording", "load_preset"]
