@@ -18,8 +18,9 @@ Two workloads, generated once and cached under ``benchmarks/out/`` (git-ignored)
     the import and interpreter floors.
 
 (b'') Where the time goes: in-process timings of the passes over the depth bag (file read,
-    sha256, terrainctl's own container pass, numpy decode, Parquet write, full ingest), each
-    once with the file's pages evicted from the page cache first ("cold-ish") and once warm.
+    sha256, terrainctl's own container pass, numpy decode, Parquet write, full ingest). The
+    passes that read the file run once with its pages evicted from the page cache first
+    ("cold-ish") and once warm; decode and write work from memory and run once.
 
 Every repeat runs each contender once, the order flipping from one repeat to the next; one
 untimed warm-up run of each precedes the repeats. Medians and ratios of medians are
@@ -521,7 +522,8 @@ def measure_rss(
             runs[name].append(run)
         console.print(
             f"  rss repeat {r + 1}/{repeat}: "
-            + ", ".join(f"{n} {v[-1].maxrss_mib:.0f} MiB" for n, v in runs.items() if v)
+            + ", ".join(f"{n} {v[-1].maxrss_mib:.0f} MiB" for n, v in runs.items() if v),
+            soft_wrap=True,
         )
     return {"runs": {k: [asdict(x) for x in v] for k, v in runs.items()}, "errors": errors}
 
@@ -554,9 +556,10 @@ def page_cache_fraction(path: Path) -> float | None:
     vec = (ctypes.c_ubyte * pages)()
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        with path.open("rb") as stream, mmap.mmap(
-            stream.fileno(), size, prot=mmap.PROT_READ
-        ) as mapped:
+        with (
+            path.open("rb") as stream,
+            mmap.mmap(stream.fileno(), size, prot=mmap.PROT_READ) as mapped,
+        ):
             view = np.frombuffer(mapped, dtype=np.uint8)
             rc = libc.mincore(ctypes.c_void_p(view.ctypes.data), ctypes.c_size_t(size), vec)
             del view  # the mapping cannot close while a view of it exists
@@ -564,7 +567,7 @@ def page_cache_fraction(path: Path) -> float | None:
         return None
     if rc != 0:
         return None
-    return float(np.count_nonzero(np.frombuffer(vec, dtype=np.uint8) & 1)) / pages
+    return float(np.count_nonzero(np.frombuffer(bytes(vec), dtype=np.uint8) & 1)) / pages
 
 
 def read_file_bytes(path: Path) -> int:
@@ -578,7 +581,7 @@ def read_file_bytes(path: Path) -> int:
 
 
 def source_payload(path: Path) -> int:
-    """terrainctl's own container pass, ``open_source(path).items()``: payload bytes, no decoding."""
+    """terrainctl's container pass, ``open_source(path).items()``: payload bytes, no decoding."""
     total = 0
     with open_source(path) as source:
         for item in source.items():
@@ -750,7 +753,10 @@ def stage_breakdown(
                 continue
             cold = f"{1e3 * rec['cold_s'][-1]:.1f}/" if reads_file else ""
             parts.append(f"{name} {cold}{1e3 * rec['warm_s'][-1]:.1f}")
-        console.print(f"  (b'') repeat {r + 1}/{repeat} (ms, cold-ish/warm): " + ", ".join(parts))
+        console.print(
+            f"  (b'') repeat {r + 1}/{repeat} (ms, cold-ish/warm): " + ", ".join(parts),
+            soft_wrap=True,
+        )
     return {"stages": record, "facts": facts, "errors": errors}
 
 
@@ -875,41 +881,82 @@ def _spread(values: list[float]) -> str:
     return f"{min(values):,.0f}-{max(values):,.0f}" if values else ""
 
 
+def _median(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
+
+
+def _ratio(num: float | None, den: float | None) -> float | None:
+    return num / den if num and den else None
+
+
 def summarize(results: dict[str, Any]) -> dict[str, Any]:
     """Medians, throughputs and ratios from the raw timings (stored under ``summary``)."""
-    ft, img = results["ft"], results["images"]
+    ft, img, stages = results["ft"], results["images"], results["stages"]
     n_ft, payload = ft["n_messages"], img["payload_bytes"]
     base_s, tc_s = ft["series"]["anyreader"].median_s, ft["series"]["terrainctl"].median_s
-    raw_s, ing_s = img["series"]["raw_read"].median_s, img["series"]["terrainctl"].median_s
+    series = img["series"]
+    raw_s, any_s = series["raw_read"].median_s, series["anyreader_read"].median_s
+    ing_s = series["terrainctl"].median_s
     base_rate = n_ft / base_s if base_s else None
     tc_rate = n_ft / tc_s if tc_s else None
     raw_mbs = payload / raw_s / 1e6 if raw_s else None
+    any_mbs = payload / any_s / 1e6 if any_s else None
     ing_mbs = payload / ing_s / 1e6 if ing_s else None
-    ft_ratio = tc_rate / base_rate if tc_rate and base_rate else None
-    img_ratio = ing_mbs / raw_mbs if ing_mbs and raw_mbs else None
-    rss = {
-        name: statistics.median(r["maxrss_mib"] for r in runs) if runs else None
-        for name, runs in img["rss"]["runs"].items()
-    }
-    cold = [r["report"]["run_s"] for r in img["rss"]["runs"]["ingest"]]
+    ft_ratio = _ratio(tc_rate, base_rate)
+    img_ratio = _ratio(ing_mbs, raw_mbs)
+    runs = img["rss"]["runs"]
+    rss = {name: _median([r["maxrss_mib"] for r in v]) for name, v in runs.items()}
+    cold = {name: _median([r["report"]["run_s"] for r in runs[name]]) for name in
+            ("ingest", "ingest_large")}  # fmt: skip
+
+    st = stages["stages"]
+    cold_ms = {k: _median(v["cold_s"]) for k, v in st.items()}
+    warm_ms = {k: _median(v["warm_s"]) for k, v in st.items()}
+    per_round_rest = [
+        i - h - p
+        for i, h, p in zip(
+            st["ingest"]["warm_s"], st["sha256"]["warm_s"], st["source_pass"]["warm_s"],
+            strict=False,
+        )
+    ]  # fmt: skip
+    isolated = [warm_ms[k] for k in ("sha256", "source_pass", "decode", "write")]
+    sum_isolated = sum(x for x in isolated if x is not None) if None not in isolated else None
+    sha_bound = payload / warm_ms["sha256"] / 1e6 if warm_ms["sha256"] else None
     return {
         "ft_anyreader_msg_per_s": base_rate,
         "ft_terrainctl_msg_per_s": tc_rate,
         "ft_ratio": ft_ratio,
         "ft_target_met": ft_ratio is not None and ft_ratio >= TARGET_FT_RATIO,
         "img_raw_mb_per_s": raw_mbs,
+        "img_anyreader_mb_per_s": any_mbs,
         "img_terrainctl_mb_per_s": ing_mbs,
         "img_ratio": img_ratio,
+        "img_ratio_anyreader": _ratio(ing_mbs, any_mbs),
         "img_target_met": img_ratio is not None and img_ratio >= TARGET_IMAGE_RATIO,
         "rss_median_mib": rss,
-        "img_cold_ingest_median_s": statistics.median(cold) if cold else None,
+        "rss_ingest_large_over_small": _ratio(rss["ingest_large"], rss["ingest"]),
+        "rss_raw_read_large_over_small": _ratio(rss["raw_read_large"], rss["raw_read"]),
+        "img_cold_ingest_median_s": cold["ingest"],
+        "img_large_cold_ingest_median_s": cold["ingest_large"],
+        "stage_cold_median_s": cold_ms,
+        "stage_warm_median_s": warm_ms,
+        "stage_rest_of_ingest_median_s": _median(per_round_rest),
+        "stage_sum_isolated_s": sum_isolated,
+        "sha256_bound_mb_per_s": sha_bound,
+        "sha256_bound_ratio_raw": _ratio(sha_bound, raw_mbs),
+        "sha256_bound_ratio_anyreader": _ratio(sha_bound, any_mbs),
     }
 
 
+def _pct(ratio: float | None) -> str:
+    return "n/a" if ratio is None else f"{100 * ratio:.0f} %"
+
+
 def print_report(console: Console, results: dict[str, Any], summary: dict[str, Any]) -> None:
-    """The table of medians, ratios and targets, then any errors."""
+    """The tables of medians, ratios and targets, then any errors."""
     ft, img = results["ft"], results["images"]
     n_ft, payload = ft["n_messages"], img["payload_bytes"]
+    n_small, n_large = img["n_images"], img["n_images_large"]
 
     def rates(series: Series, scale: float) -> str:
         return _spread([scale / s for s in series.seconds])
@@ -937,40 +984,66 @@ def print_report(console: Console, results: dict[str, Any], summary: dict[str, A
         met(summary["ft_target_met"], summary["ft_ratio"]),
     )
     s = img["series"]
+    mb = payload / 1e6
     table.add_row(
-        f"(b) raw mcap read, {img['n_messages']} images, {payload / 1e6:.1f} MB",
+        f"(b) NonSeekingReader raw read, {img['n_messages']} images, {mb:.1f} MB",
         _fmt(summary["img_raw_mb_per_s"], "MB/s", 1),
-        rates(s["raw_read"], payload / 1e6), "", "", "",
+        rates(s["raw_read"], mb), "", "", "",
+    )  # fmt: skip
+    table.add_row(
+        "(b) rosbags AnyReader raw read (no deserialize)",
+        _fmt(summary["img_anyreader_mb_per_s"], "MB/s", 1),
+        rates(s["anyreader_read"], mb), "", "", "",
     )  # fmt: skip
     ratio = summary["img_ratio"]
     table.add_row(
-        "(b) terrainctl ingest (+ Parquet)",
+        "(b) terrainctl ingest, ratio to NonSeekingReader",
         _fmt(summary["img_terrainctl_mb_per_s"], "MB/s", 1),
-        rates(s["terrainctl"], payload / 1e6),
-        "n/a" if ratio is None else f"{100 * ratio:.0f} %",
+        rates(s["terrainctl"], mb),
+        _pct(ratio),
         f">= {100 * TARGET_IMAGE_RATIO:.0f} %",
         met(summary["img_target_met"], ratio),
     )
+    table.add_row(
+        "    terrainctl ingest, ratio to AnyReader raw read", "", "",
+        _pct(summary["img_ratio_anyreader"]), "", "",
+    )  # fmt: skip
     rss_runs = img["rss"]["runs"]
+    rss_median = summary["rss_median_mib"]
     labels = {
-        "ingest": "(b) peak RSS, ingest in a fresh process",
-        "raw_read": "(b) peak RSS, raw mcap read (reference)",
-        "import_only": "    peak RSS, python -c 'import terrainctl.ingest'",
-        "python_only": "    peak RSS, python -c pass (measurement floor)",
-    }
-    for name, label in labels.items():
+        "ingest": (f"(b') peak RSS, ingest {n_small} images, fresh process", None),
+        "ingest_large": (f"(b') peak RSS, ingest {n_large} images, fresh process",
+                         summary["rss_ingest_large_over_small"]),
+        "raw_read": (f"(b') peak RSS, NonSeekingReader {n_small} images (ref.)", None),
+        "raw_read_large": (f"(b') peak RSS, NonSeekingReader {n_large} images (ref.)",
+                           summary["rss_raw_read_large_over_small"]),
+        "import_only": ("     peak RSS, python -c 'import terrainctl.ingest'", None),
+        "python_only": ("     peak RSS, python -c pass (measurement floor)", None),
+    }  # fmt: skip
+    for name, (label, growth) in labels.items():
         values = [r["maxrss_mib"] for r in rss_runs[name]]
         table.add_row(
-            label, _fmt(summary["rss_median_mib"][name], "MiB"), _spread(values), "", "", ""
+            label,
+            _fmt(rss_median[name], "MiB"),
+            _spread(values),
+            "" if growth is None else f"{growth:.2f} x",
+            "",
+            "",
         )
-    cold = summary["img_cold_ingest_median_s"]
-    table.add_row(
-        "(b) ingest, first call in a fresh process",
-        _fmt(payload / cold / 1e6 if cold else None, "MB/s", 1),
-        _spread([payload / r["report"]["run_s"] / 1e6 for r in rss_runs["ingest"]]),
-        "", "", "",
-    )  # fmt: skip
+    for name, n_img, key in (
+        ("ingest", n_small, "img_cold_ingest_median_s"),
+        ("ingest_large", n_large, "img_large_cold_ingest_median_s"),
+    ):
+        cold = summary[key]
+        size = img["payload_bytes"] if name == "ingest" else img["payload_bytes_large"]
+        table.add_row(
+            f"(b') ingest {n_img} images, first call, fresh process",
+            _fmt(size / cold / 1e6 if cold else None, "MB/s", 1),
+            _spread([size / r["report"]["run_s"] / 1e6 for r in rss_runs[name]]),
+            "", "", "",
+        )  # fmt: skip
     console.print(table)
+    print_stages(console, results, summary)
     errors = [
         f"{part} {name}: {series.error}"
         for part in ("ft", "images")
@@ -978,9 +1051,83 @@ def print_report(console: Console, results: dict[str, Any], summary: dict[str, A
         if series.error
     ]
     errors += [f"rss {k}: {v}" for k, v in img["rss"]["errors"].items()]
+    errors += [f"(b'') {k}: {v}" for k, v in results["stages"]["errors"].items()]
     errors += [f"check {k}: {v}" for k, v in results["checks"].items() if v]
     for line in errors:
         console.print(f"[red]ERROR[/red] {line}")
+
+
+def print_stages(console: Console, results: dict[str, Any], summary: dict[str, Any]) -> None:
+    """(b''): the table of passes over the depth bag, then what follows from it."""
+    stages, img = results["stages"], results["images"]
+    facts, record = stages["facts"], stages["stages"]
+    cold, warm = summary["stage_cold_median_s"], summary["stage_warm_median_s"]
+    ingest_s = warm["ingest"]
+    sizes = {
+        "file_read": facts["file_bytes"],
+        "sha256": facts["file_bytes"],
+        "source_pass": facts["file_bytes"],
+        "decode": facts["depth_u16_bytes"],
+        "write": facts.get("write_floor_file_bytes"),
+        "ingest": facts["payload_bytes"],
+    }
+    table = Table(
+        title=f"(b'') where the time goes: {img['n_images']} depth + {img['n_images']} "
+        f"confidence images, file {facts['file_bytes'] / 1e6:.1f} MB "
+        f"({results['repeat']} repeats, medians)"
+    )
+    for col in ("pass", "MB", "cold-ish", "warm", "warm MB/s", "% of ingest"):
+        table.add_column(col, justify="left" if col == "pass" else "right")
+
+    def ms(value: float | None) -> str:
+        return "" if value is None else f"{1e3 * value:,.1f} ms"
+
+    for name, (label, _reads) in STAGES.items():
+        size, w = sizes[name], warm[name]
+        table.add_row(
+            label,
+            "" if size is None else f"{size / 1e6:.1f}",
+            ms(cold[name]),
+            ms(w),
+            _fmt(size / w / 1e6 if size and w else None, "MB/s", 0),
+            _pct(_ratio(w, ingest_s)),
+        )
+    rest = summary["stage_rest_of_ingest_median_s"]
+    table.add_row(
+        "rest of ingest = ingest - sha256 - container pass", "", "", ms(rest), "",
+        _pct(_ratio(rest, ingest_s)),
+    )  # fmt: skip
+    total = summary["stage_sum_isolated_s"]
+    table.add_row(
+        "sum of isolated sha256 + container pass + decode + write", "", "", ms(total), "",
+        _pct(_ratio(total, ingest_s)),
+    )  # fmt: skip
+    console.print(table)
+    resident = [x for v in record.values() for x in v["resident_after_evict"] if x is not None]
+    if resident:
+        console.print(
+            f"  cold-ish: after each eviction {100 * min(resident):.0f}-"
+            f"{100 * max(resident):.0f} % of the file's pages were still in the page cache"
+        )
+    else:
+        console.print("  cold-ish: page-cache residency unknown on this platform")
+    out = facts.get("ingest_output_bytes")
+    if out:
+        console.print(
+            f"  ingest wrote {out / 1e6:.1f} MB ({out / facts['payload_bytes']:.2f} x the payload; "
+            f"depth {facts['depth_u16_bytes'] / 1e6:.1f} MB as u16 in, "
+            f"{facts['depth_f32_bytes'] / 1e6:.1f} MB as f32 out)",
+            soft_wrap=True,
+        )
+    bound = summary["sha256_bound_mb_per_s"]
+    if bound:
+        console.print(
+            f"  sha256 alone takes {ms(warm['sha256'])}: an ingest that hashes every byte on one "
+            f"thread stays below {bound:,.0f} MB/s = {_pct(summary['sha256_bound_ratio_raw'])} of "
+            f"the NonSeekingReader median, {_pct(summary['sha256_bound_ratio_anyreader'])} of "
+            "the AnyReader read",
+            soft_wrap=True,
+        )
 
 
 # --------------------------------------------------------------------------- main
@@ -989,7 +1136,9 @@ def print_report(console: Console, results: dict[str, Any], summary: dict[str, A
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument("--quick", action="store_true", help="20,000 messages / 40 images")
+    parser.add_argument(
+        "--quick", action="store_true", help="20,000 messages / 40 images (200 for RSS)"
+    )
     parser.add_argument("--repeat", type=int, default=None, help="timed rounds (default 5; 2)")
     parser.add_argument("--json", type=Path, default=None, help="write raw timings here")
     args = parser.parse_args(argv)
@@ -999,11 +1148,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run both workloads, print the report; 1 when a contender or a check failed."""
+    """Run every workload, print the report; 1 when a contender or a check failed."""
     args = parse_args(argv)
     preset = QUICK if args.quick else FULL
     repeat = args.repeat or preset["repeat"]
-    n_ft, n_images = preset["n_ft"], preset["n_images"]
+    n_ft, n_images, n_large = preset["n_ft"], preset["n_images"], preset["n_images_large"]
     console = Console(highlight=False)
     if not console.is_terminal:
         console = Console(highlight=False, width=120)  # a log file: do not wrap at 80
@@ -1017,16 +1166,14 @@ def main(argv: list[str] | None = None) -> int:
         {"version": GENERATOR_VERSION, "n": n_ft, "rate_hz": FT_RATE_HZ},
         lambda bag: write_wrench_bag(bag, n_ft, typestore),
     )
-    img_path = _cached_bag(
-        f"depth_{n_images}",
-        {"version": GENERATOR_VERSION, "n": n_images, "rate_hz": IMAGE_RATE_HZ,
-         "size": [IMAGE_W, IMAGE_H]},
-        lambda bag: write_depth_bag(bag, n_images, typestore),
-    )  # fmt: skip
+    img_path = depth_bag(n_images, typestore)
+    large_path = depth_bag(n_large, typestore)
     console.print(
-        f"inputs ready in {time.perf_counter() - start:.1f} s: {ft_path} "
-        f"({ft_path.stat().st_size / 1e6:.1f} MB), {img_path} "
-        f"({img_path.stat().st_size / 1e6:.1f} MB)",
+        f"inputs ready in {time.perf_counter() - start:.1f} s: "
+        + ", ".join(
+            f"{path} ({path.stat().st_size / 1e6:.1f} MB)"
+            for path in (ft_path, img_path, large_path)
+        ),
         soft_wrap=True,
     )
 
@@ -1051,13 +1198,28 @@ def main(argv: list[str] | None = None) -> int:
     img_series = run_alternating(
         {
             "raw_read": timed(lambda: raw_mcap_payload(img_path)),
+            "anyreader_read": timed(lambda: anyreader_payload(img_path)),
             "terrainctl": ingest_contender(img_path, 2 * n_images),
         },
         repeat,
         console,
         "(b)",
     )
-    rss = measure_rss(img_path, 2 * n_images, repeat, console)
+    for name in ("raw_read", "anyreader_read"):
+        s = img_series[name]
+        if s.error is None and s.result != payload:
+            s.error = f"read {s.result} payload bytes, expected {payload}"
+            console.print(f"  [red](b) {name}: {s.error}[/red]")
+    console.print(f"(b') peak RSS: {n_images} and {n_large} images, one fresh process each")
+    rss = measure_rss(
+        img_path,
+        large_path,
+        {"ingest": 2 * n_images, "ingest_large": 2 * n_large},
+        repeat,
+        console,
+    )
+    console.print(f"(b'') where the time goes, {n_images} images")
+    stages = stage_breakdown(img_path, payload, n_images, typestore, repeat, console)
 
     results: dict[str, Any] = {
         "machine": facts,
@@ -1066,8 +1228,13 @@ def main(argv: list[str] | None = None) -> int:
         "checks": checks,
         "ft": {"path": str(ft_path), "n_messages": n_ft, "file_bytes": ft_path.stat().st_size,
                "series": ft_series},
-        "images": {"path": str(img_path), "n_messages": 2 * n_images, "payload_bytes": payload,
-                   "file_bytes": img_path.stat().st_size, "series": img_series, "rss": rss},
+        "images": {"path": str(img_path), "n_images": n_images, "n_messages": 2 * n_images,
+                   "payload_bytes": payload, "file_bytes": img_path.stat().st_size,
+                   "large_path": str(large_path), "n_images_large": n_large,
+                   "payload_bytes_large": raw_mcap_payload(large_path),
+                   "file_bytes_large": large_path.stat().st_size,
+                   "series": img_series, "rss": rss},
+        "stages": stages,
     }  # fmt: skip
     summary = summarize(results)
     print_report(console, results, summary)
@@ -1089,6 +1256,7 @@ def main(argv: list[str] | None = None) -> int:
     failed = (
         any(v for v in checks.values())
         or rss["errors"]
+        or stages["errors"]
         or any(s.error for part in (ft_series, img_series) for s in part.values())
     )
     return 1 if failed else 0
