@@ -166,6 +166,67 @@ def ingest(
         raise typer.Exit(1)
 
 
+def synth_dataset(
+    out_dir: Annotated[
+        Path, typer.Argument(help="Folder to write the log files and manifest.toml into.")
+    ],
+    preset: Annotated[str, typer.Option("--preset", help="Which simulated world to record.")],
+    seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed → same bytes).")] = 0,
+    scale: Annotated[
+        str,
+        typer.Option("--scale", help="small (seconds, a few MB) or paper (the papers' counts)."),
+    ] = "small",
+    fmt: Annotated[
+        str, typer.Option("--format", help="mcap (ROS2), db3 (rosbag2 sqlite3) or bag1.")
+    ] = "mcap",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
+    ] = False,
+) -> None:
+    """Record a preset of the simulated robot world as ordinary ROS log files plus a manifest.
+
+    The files go through `terrainctl ingest` like real data.
+    """
+    from terrainctl.synthesize import synth_dataset as run_synth
+
+    columns = (TextColumn("{task.description}"), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+        task = bars.add_task(f"recording {preset}", total=None)
+        summary = run_synth(
+            out_dir, preset=preset, seed=seed, scale=scale, fmt=fmt,
+            on_recording=lambda rec, path: bars.advance(task),
+        )  # fmt: skip
+    if as_json:
+        doc = {"out": str(out_dir), "preset": preset, "seed": seed, "scale": scale,
+               "format": fmt, "files": summary.files}  # fmt: skip
+        sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        return
+    table = Table(title=f"synth-dataset {preset} → {out_dir}", title_justify="left")
+    for column in ("label", "split", "recordings", "messages"):
+        table.add_column(
+            column, justify="right" if column in {"recordings", "messages"} else "left"
+        )
+    groups: dict[tuple[str, str], list[int]] = {}
+    for entry in summary.files:
+        key = (str(entry["label"]), str(entry["split"] or ""))
+        groups.setdefault(key, []).append(int(str(entry["messages"])))
+    for (label, split), counts in sorted(groups.items()):
+        table.add_row(label, split, str(len(counts)), str(sum(counts)))
+    out.print(table)
+    out.print(f"{len(summary.files)} recordings, manifest: {summary.manifest}")
+
+
+def _register_synth() -> None:
+    """``synth-dataset`` exists only once at least one preset does."""
+    from terrainctl.synthetic import PRESETS
+
+    if PRESETS:
+        app.command("synth-dataset")(synth_dataset)
+
+
+_register_synth()
+
+
 def main() -> None:
     """Console-script entry point: TerrainctlError → one line on stderr and its exit code."""
     try:

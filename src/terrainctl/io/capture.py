@@ -124,13 +124,16 @@ class _Router:
         }[modality]
         return RowHandler(path, dec, writer, func)
 
-    def disable(self, topic: str) -> None:
-        """Stop converting ``topic`` (after a malformed message; the recording will fail)."""
+    def disable(self, failed: Channel) -> None:
+        """Stop converting the topic of ``failed`` (a malformed message; the recording fails)."""
+        self.handlers[failed] = None
+        self._by_key[(failed.topic, failed.msgtype, failed.encoding)] = None
+        self.modality_of.setdefault(failed.topic, None)
         for channel in list(self.handlers):
-            if channel.topic == topic:
+            if channel.topic == failed.topic:
                 self.handlers[channel] = None
         for key in self._by_key:
-            if key[0] == topic:
+            if key[0] == failed.topic:
                 self._by_key[key] = None
 
     def finish(self) -> list[str]:
@@ -186,7 +189,7 @@ class _Capture:
     def _failed(self, channel: Channel, err: MessageError) -> None:
         # keep reading: the error then lists every malformed topic, not only the first
         self.malformed.setdefault(channel.topic, str(err))
-        self.router.disable(channel.topic)
+        self.router.disable(channel)
 
     def message(self, raw: RawMessage) -> None:
         """Count one message and, inside the range, hand it to its channel's handler."""
@@ -197,12 +200,12 @@ class _Capture:
             return
         counter.in_range += 1
         self._span(t, t)
-        handler = self.handler(raw)
-        if handler is not None:
-            try:
+        try:
+            handler = self.handler(raw)
+            if handler is not None:
                 handler.add(raw)
-            except MessageError as err:
-                self._failed(raw.channel, err)
+        except MessageError as err:
+            self._failed(raw.channel, err)
 
     def chunk(self, chunk: ChunkMessages) -> None:
         """A whole MCAP chunk: fixed-layout channels in bulk, the rest message by message."""
@@ -212,7 +215,11 @@ class _Capture:
         for cid in np.unique(ids).tolist():
             channel = chunk.channels[cid]
             first = int(np.argmax(ids == cid))
-            handler = self.handler(RawMessage(channel, int(b.log_times[first]), b.data(first)))
+            try:
+                handler = self.handler(RawMessage(channel, int(b.log_times[first]), b.data(first)))
+            except MessageError as err:
+                self._failed(channel, err)
+                continue
             if isinstance(handler, BulkHandler):
                 bulk[cid] = handler
         if not bulk:
