@@ -25,29 +25,77 @@ def _recording() -> SynthRecording:
     clouds = [rng.normal(size=(k + 2, 3)).astype(np.float32) for k in range(3)]
     clouds[1][0] = np.nan
     streams = [
-        Stream("/foot/ft", "wrench", stamps(T0, n, 200.0),
-               {"force": rng.normal(size=(n, 3)), "torque": rng.normal(size=(n, 3))}, "foot"),
-        Stream("/imu", "imu", stamps(T0 + 1, 5, 100.0),
-               {"orientation": np.tile([0.0, 0.0, 0.0, 1.0], (5, 1)),
+        Stream(
+            "/foot/ft",
+            "wrench",
+            stamps(T0, n, 200.0),
+            {"force": rng.normal(size=(n, 3)), "torque": rng.normal(size=(n, 3))},
+            "foot",
+        ),
+        Stream(
+            "/imu",
+            "imu",
+            stamps(T0 + 1, 5, 100.0),
+            {
+                "orientation": np.tile([0.0, 0.0, 0.0, 1.0], (5, 1)),
                 "angular_velocity": rng.normal(size=(5, 3)),
-                "linear_acceleration": rng.normal(size=(5, 3)) + [0, 0, 9.81]}, "base"),
-        Stream("/joints", "joint_state", stamps(T0 + 2, 4, 50.0),
-               {"name": ["a", "b"], "position": rng.normal(size=(4, 2)),
-                "velocity": rng.normal(size=(4, 2)), "effort": rng.normal(size=(4, 2))}),
-        Stream("/ds325/depth", "image", stamps(T0 + 3, 3, 30.0), {"encoding": "16UC1", "data": depth}),
-        Stream("/ds325/confidence", "image", stamps(T0 + 3, 3, 30.0), {"encoding": "16UC1", "data": conf}),
-        Stream("/kinect/rgb", "image", stamps(T0 + 4, 2, 30.0),
-               {"encoding": "rgb8", "data": rng.integers(0, 255, (2, 3, 4, 3)).astype(np.uint8)}),
+                "linear_acceleration": rng.normal(size=(5, 3)) + np.array([0, 0, 9.81]),
+            },
+            "base",
+        ),
+        Stream(
+            "/joints",
+            "joint_state",
+            stamps(T0 + 2, 4, 50.0),
+            {
+                "name": ["a", "b"],
+                "position": rng.normal(size=(4, 2)),
+                "velocity": rng.normal(size=(4, 2)),
+                "effort": rng.normal(size=(4, 2)),
+            },
+        ),
+        Stream(
+            "/ds325/depth", "image", stamps(T0 + 3, 3, 30.0), {"encoding": "16UC1", "data": depth}
+        ),
+        Stream(
+            "/ds325/confidence",
+            "image",
+            stamps(T0 + 3, 3, 30.0),
+            {"encoding": "16UC1", "data": conf},
+        ),
+        Stream(
+            "/kinect/rgb",
+            "image",
+            stamps(T0 + 4, 2, 30.0),
+            {"encoding": "rgb8", "data": rng.integers(0, 255, (2, 3, 4, 3)).astype(np.uint8)},
+        ),
         Stream("/kinect/points", "cloud", stamps(T0 + 5, 3, 30.0), {"points": clouds}),
-        Stream("/kinect/camera_info", "camera_info", stamps(T0 + 6, 1, 1.0),
-               {"height": 480, "width": 640, "k": np.arange(9.0), "d": np.zeros(5),
-                "r": np.eye(3).ravel(), "p": np.arange(12.0)}),
-        Stream("/gait/events", "gait_event", stamps(T0, 4, 0.5),
-               {"event": ["step_start", "step_end", "step_start", "step_end"],
-                "index": np.array([0, 0, 1, 1]), "leg": np.array([2, 2, 2, 2])}),
-    ]  # fmt: skip
-    return SynthRecording("trial_0", "grass", streams, split="train", group="g0",
-                          params={"v_lift": 0.8, "gait": "wave"})  # fmt: skip
+        Stream(
+            "/kinect/camera_info",
+            "camera_info",
+            stamps(T0 + 6, 1, 1.0),
+            {
+                "height": 480,
+                "width": 640,
+                "k": np.arange(9.0),
+                "d": np.zeros(5),
+                "r": np.eye(3).ravel(),
+                "p": np.arange(12.0),
+            },
+        ),
+        Stream(
+            "/gait/events",
+            "gait_event",
+            stamps(T0, 4, 0.5),
+            {
+                "event": ["step_start", "step_end", "step_start", "step_end"],
+                "index": np.array([0, 0, 1, 1]),
+                "leg": np.array([2, 2, 2, 2]),
+            },
+        ),
+    ]
+    params: dict[str, float | str] = {"v_lift": 0.8, "gait": "wave"}
+    return SynthRecording("trial_0", "grass", streams, split="train", group="g0", params=params)
 
 
 @pytest.mark.parametrize("fmt", ["mcap", "db3", "bag1"])
@@ -66,13 +114,17 @@ def test_every_stream_kind_round_trips_through_ingest(tmp_path: Path, fmt: str) 
     rid = row["recording_id"]
 
     def table(modality: str) -> list[dict[str, object]]:
-        rows: list[dict[str, object]] = pq.read_table(tmp_path / "cap" / modality / f"{rid}.parquet").to_pylist()
+        rows: list[dict[str, object]] = pq.read_table(
+            tmp_path / "cap" / modality / f"{rid}.parquet"
+        ).to_pylist()
         return rows
 
     s = {st.topic: st for st in rec.streams}
     ft = table("ft")
     assert [r["t_ns"] for r in ft] == s["/foot/ft"].t_ns.tolist()
-    np.testing.assert_array_equal([[r["fx"], r["fy"], r["fz"]] for r in ft], s["/foot/ft"].fields["force"])
+    np.testing.assert_array_equal(
+        [[r["fx"], r["fy"], r["fz"]] for r in ft], s["/foot/ft"].fields["force"]
+    )
     imu = table("imu")
     np.testing.assert_array_equal([[r["ax"], r["ay"], r["az"]] for r in imu],
                                   s["/imu"].fields["linear_acceleration"])  # fmt: skip
@@ -85,10 +137,14 @@ def test_every_stream_kind_round_trips_through_ingest(tmp_path: Path, fmt: str) 
         np.testing.assert_array_equal(row_array(r, "depth", "depth"), want)
         np.testing.assert_array_equal(confidence_array(r), s["/ds325/confidence"].fields["data"][k])
     for k, r in enumerate(table("rgb")):
-        np.testing.assert_array_equal(row_array(r, "rgb", "rgb"), s["/kinect/rgb"].fields["data"][k])
+        np.testing.assert_array_equal(
+            row_array(r, "rgb", "rgb"), s["/kinect/rgb"].fields["data"][k]
+        )
     for k, r in enumerate(table("cloud")):
         pts = s["/kinect/points"].fields["points"][k]
-        np.testing.assert_array_equal(row_array(r, "points", "cloud"), pts[np.isfinite(pts).all(axis=1)])
+        np.testing.assert_array_equal(
+            row_array(r, "points", "cloud"), pts[np.isfinite(pts).all(axis=1)]
+        )
     (info,) = table("camera_info")
     assert info["k"] == list(np.arange(9.0)) and info["width"] == 640
     gait = table("gait")

@@ -216,15 +216,7 @@ def synth_dataset(
     out.print(f"{len(summary.files)} recordings, manifest: {summary.manifest}")
 
 
-def _register_synth() -> None:
-    """``synth-dataset`` exists only once at least one preset does."""
-    from terrainctl.synthetic import PRESETS
-
-    if PRESETS:
-        app.command("synth-dataset")(synth_dataset)
-
-
-_register_synth()
+app.command("synth-dataset")(synth_dataset)
 
 
 def main() -> None:

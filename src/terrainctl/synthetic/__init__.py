@@ -15,7 +15,9 @@ Preset = Callable[[int, str], Iterator[SynthRecording]]
 SCALES = ("small", "paper")
 
 # preset name → "module:function" (imported on use, so the CLI starts fast)
-PRESETS: dict[str, str] = {}
+PRESETS: dict[str, str] = {
+    "gait-grid": "terrainctl.synthetic.gait_grid:generate",
+}
 
 
 def load_preset(name: str) -> Preset:
