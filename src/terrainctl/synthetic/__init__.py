@@ -16,6 +16,7 @@ SCALES = ("small", "paper")
 
 # preset name → "module:function" (imported on use, so the CLI starts fast)
 PRESETS: dict[str, str] = {
+    "bounce5": "terrainctl.synthetic.bounce5:generate",
     "gait-grid": "terrainctl.synthetic.gait_grid:generate",
 }
 
