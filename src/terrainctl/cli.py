@@ -219,6 +219,59 @@ def synth_dataset(
 app.command("synth-dataset")(synth_dataset)
 
 
+@app.command()
+def features(
+    source: Annotated[
+        Path,
+        typer.Argument(help="Captures folder from `ingest`, or a raw dataset (ingested first)."),
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the feature tables.")],
+    extractor: Annotated[
+        list[str] | None,
+        typer.Option("--extractor", help="Extractor to run (repeatable; default: by modality)."),
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="features.toml with per-extractor parameters.")
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", help="Recordings processed in parallel.")] = 1,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
+    ] = False,
+) -> None:
+    """Compute the papers' features: one Parquet table per extractor, one row per sample.
+
+    Without --extractor, each capture modality gets its paper's extractor (ft:
+    tactile-stats+fft, depth: depth-quadtree, ...). See README for every extractor.
+    """
+    from terrainctl.featurize import ensure_captures, extract_features, load_params
+
+    params = load_params(config)
+    columns = (TextColumn("{task.description}"), TimeElapsedColumn())
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+        task = bars.add_task("features", total=None)
+        captures = ensure_captures(source, output)
+
+        def show(name: str, n: int) -> None:
+            bars.update(task, description=f"{name} over {n} recordings")
+
+        summaries = extract_features(
+            captures, output, extractors=extractor, params=params, jobs=jobs, on_extractor=show
+        )
+    if as_json:
+        doc = [{"extractor": s.name, "path": str(s.path), "recordings": s.recordings,
+                "samples": s.samples, "features": s.features, "dropped": dict(s.dropped)}
+               for s in summaries]  # fmt: skip
+        sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        return
+    table = Table(title=f"features → {output}", title_justify="left")
+    for column in ("extractor", "recordings", "samples", "features", "dropped"):
+        table.add_column(column, justify="left" if column in {"extractor", "dropped"} else "right")
+    for s in summaries:
+        dropped = ", ".join(f"{k}: {v}" for k, v in sorted(s.dropped.items())) or "-"
+        table.add_row(s.name, str(s.recordings), str(s.samples), str(s.features), dropped)
+    out.print(table)
+
+
 def main() -> None:
     """Console-script entry point: TerrainctlError → one line on stderr and its exit code."""
     try:

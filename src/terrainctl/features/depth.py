@@ -1,0 +1,150 @@
+"""Depth-frame features of seed 002: the confidence-weighted filter (Eq. 4) and quadtree stats.
+
+Eq. 4: ``D_filt(i, j) = Σ D·C / Σ C`` over the 3×3 neighbourhood (pixels outside the image
+contribute nothing). A neighbourhood whose confidence sums to zero has no estimate: it is
+set to 0 m — the DS325's own "no data" value — and counted, never left as NaN. NaN depth
+pixels count as confidence 0.
+
+Quadtree (Fig. 10): level 1 is the whole frame, each level splits every region into four;
+"level L" means all regions of levels 1..L, each giving (min, max, mean, std) — 4, 20, 84,
+340 and 1364 values for L = 1..5. All statistics are computed in one pass at the finest
+grid (per-cell min, max, sum, sum of squares, count) and combined upwards.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+QUAD_STATS = ("min", "max", "mean", "std")
+
+
+def confidence_filter(
+    depth: NDArray[np.floating], confidence: NDArray[np.number]
+) -> tuple[NDArray[np.float32], int]:
+    """Eq. 4 on one frame (H, W): (filtered depth float32 m, number of pixels set to 0)."""
+    import cv2
+
+    d = np.asarray(depth, dtype=np.float32)
+    c = np.asarray(confidence, dtype=np.float32)
+    if d.shape != c.shape or d.ndim != 2:
+        msg = f"depth {d.shape} and confidence {c.shape} must be equal 2-D shapes"
+        raise ValueError(msg)
+    bad = ~np.isfinite(d)
+    if bad.any():
+        c = np.where(bad, np.float32(0), c)
+        d = np.where(bad, np.float32(0), d)
+    ones = np.ones(3, dtype=np.float32)
+    border = cv2.BORDER_CONSTANT
+    num = cv2.sepFilter2D(d * c, -1, ones, ones, borderType=border)
+    den = cv2.sepFilter2D(c, -1, ones, ones, borderType=border)
+    empty = den <= 0
+    if empty.any():
+        den[empty] = 1.0
+        num[empty] = 0.0
+    filtered: NDArray[np.float32] = (num / den).astype(np.float32, copy=False)
+    return filtered, int(empty.sum())
+
+
+def region_count(level: int) -> int:
+    """Number of quadtree regions of levels 1..``level`` (1, 5, 21, 85, 341)."""
+    return sum(4**k for k in range(level))
+
+
+def _edges(size: int, parts: int) -> NDArray[np.intp]:
+    return (np.arange(parts) * size) // parts
+
+
+def _cells(x: NDArray[np.float32], g: int) -> tuple[NDArray[np.float64], ...]:
+    """Per finest cell (F, g, g): count, mean, M2 (sum of squared deviations), min, max."""
+    f, h, w = x.shape
+    if h % g == 0 and w % g == 0:
+        # rows first: reducing a middle axis is an element-wise pass over whole rows
+        blocks = x.reshape(f, g, h // g, w)
+        mins = blocks.min(axis=2).reshape(f, g, g, w // g).min(axis=3)
+        maxs = blocks.max(axis=2).reshape(f, g, g, w // g).max(axis=3)
+        sums = blocks.sum(axis=2, dtype=np.float64).reshape(f, g, g, w // g).sum(axis=3)
+        n = np.full((g, g), (h // g) * (w // g), dtype=np.float64)
+        mean = sums / n
+        centred = (
+            blocks.reshape(f, g, h // g, g, w // g) - mean.astype(np.float32)[:, :, None, :, None]
+        )
+        np.multiply(centred, centred, out=centred)
+        m2 = (
+            centred.reshape(f, g, h // g, w)
+            .sum(axis=2, dtype=np.float64)
+            .reshape(f, g, g, w // g)
+            .sum(axis=3)
+        )
+        return n, mean, m2, mins.astype(np.float64), maxs.astype(np.float64)
+    rows, cols = _edges(h, g), _edges(w, g)
+    rsize, csize = np.diff(np.append(rows, h)), np.diff(np.append(cols, w))
+
+    def reduce(ufunc: np.ufunc, a: NDArray[np.floating]) -> NDArray[np.float64]:
+        out: NDArray[np.float64] = ufunc.reduceat(
+            ufunc.reduceat(a.astype(np.float64), rows, axis=1), cols, axis=2
+        )
+        return out
+
+    n = np.outer(rsize, csize).astype(np.float64)
+    mean = reduce(np.add, x) / n
+    full = np.repeat(np.repeat(mean, rsize, axis=1), csize, axis=2)
+    m2 = reduce(np.add, (x - full) ** 2)
+    return n, mean, m2, reduce(np.minimum, x), reduce(np.maximum, x)
+
+
+def quadtree_features(frames: NDArray[np.floating], *, level: int) -> NDArray[np.float64]:
+    """(F, H, W) frames → (F, 4 · region_count(level)) features, region by region.
+
+    Regions are ordered level by level, row-major within a level; per region the values
+    are :data:`QUAD_STATS`; std is the population std. Cells are combined upwards with
+    the pairwise (Chan et al.) update, so std stays exact for nearly flat regions.
+    """
+    x = np.asarray(frames, dtype=np.float32)
+    if x.ndim == 2:
+        x = x[None]
+    if level < 1 or x.ndim != 3:
+        msg = f"need level >= 1 and frames (F, H, W), got level {level} and shape {x.shape}"
+        raise ValueError(msg)
+    g = 2 ** (level - 1)
+    if x.shape[1] < g or x.shape[2] < g:
+        msg = f"a {x.shape[2]}x{x.shape[1]} frame is too small for quadtree level {level}"
+        raise ValueError(msg)
+    n, mean, m2, mins, maxs = _cells(x, g)
+    n = np.broadcast_to(n, mean.shape)
+    per_level = []
+    while True:
+        std = np.sqrt(np.maximum(m2 / n, 0.0))
+        per_level.append(np.stack([mins, maxs, mean, std], axis=3).reshape(len(x), -1))
+        if mean.shape[1] == 1:
+            break
+        parts = [(a[:, 0::2, 0::2], a[:, 0::2, 1::2], a[:, 1::2, 0::2], a[:, 1::2, 1::2])
+                 for a in (n, mean, m2)]  # fmt: skip
+        n_new = sum(parts[0][1:], parts[0][0])
+        mean_new = sum((ni * mi for ni, mi in zip(parts[0], parts[1], strict=True)),
+                       np.zeros_like(n_new)) / n_new  # fmt: skip
+        m2 = sum(
+            (m2i + ni * (mi - mean_new) ** 2
+             for ni, mi, m2i in zip(parts[0], parts[1], parts[2], strict=True)),
+            np.zeros_like(n_new),
+        )  # fmt: skip
+        n, mean = n_new, mean_new
+        mins, maxs = _pool(mins, np.minimum), _pool(maxs, np.maximum)
+    return np.concatenate(per_level[::-1], axis=1)
+
+
+def _pool(a: NDArray[np.float64], ufunc: np.ufunc) -> NDArray[np.float64]:
+    """Combine 2×2 blocks of cells (F, 2k, 2k) → (F, k, k)."""
+    out: NDArray[np.float64] = ufunc.reduce(
+        [a[:, 0::2, 0::2], a[:, 0::2, 1::2], a[:, 1::2, 0::2], a[:, 1::2, 1::2]], axis=0
+    )
+    return out
+
+
+def quadtree_names(level: int) -> list[str]:
+    """Column names: ``q{level}_{row}_{col}_{stat}`` in the order of quadtree_features."""
+    names = []
+    for lv in range(1, level + 1):
+        g = 2 ** (lv - 1)
+        names += [f"q{lv}_{r}_{c}_{s}" for r in range(g) for c in range(g) for s in QUAD_STATS]
+    return names

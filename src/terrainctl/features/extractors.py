@@ -1,0 +1,186 @@
+"""Adapters from a recording's captures to the pure feature functions, one per extractor.
+
+Each ``run_*`` takes a :class:`RecordingData` and the extractor's parameters and returns a
+:class:`FeatureBlock`; samples that cannot be computed (too short, NaN, no confidence
+map, too sparse) are dropped and counted by reason, never returned as NaN.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrainctl.features import depth as depth_features
+from terrainctl.features import segment as seg
+from terrainctl.features import tactile
+from terrainctl.features.blocks import FeatureBlock, keep
+from terrainctl.features.inputs import RecordingData, Signal
+
+# default channels per continuous modality (the capture tables' column names)
+CHANNELS = {
+    "ft": ["fx", "fy", "fz", "tx", "ty", "tz"],
+    "imu": ["ax", "ay", "az", "gx", "gy", "gz"],
+}
+
+
+def _segments(data: RecordingData, sig: Signal, params: dict[str, Any]) -> tuple[str, Any]:
+    """(sample kind, segments (S, 2) ns) for a multichannel signal."""
+    mode = params["segmentation"]
+    if mode == "auto":
+        has_steps = data.events is not None and "step_start" in data.events.event
+        if params["modality"] != "ft":
+            mode = "window"
+        elif has_steps:
+            mode = "step"
+        else:
+            mode = "contact" if len(seg.contact_steps(
+                sig.t_ns, sig.values[:, 2], on_n=params["contact_on_n"],
+                off_n=params["contact_off_n"])) else "fixed"  # fmt: skip
+    if mode == "step":
+        if data.events is None:
+            return "step", np.zeros((0, 2), np.int64)
+        return "step", seg.steps_from_events(data.events)
+    if mode == "contact":
+        fz = sig.values[:, sig.channels.index("fz")] if "fz" in sig.channels else sig.values[:, 2]
+        return "step", seg.contact_steps(
+            sig.t_ns, fz, on_n=params["contact_on_n"], off_n=params["contact_off_n"]
+        )
+    if mode == "fixed":
+        n = params["samples"]
+        k = len(sig.t_ns) // n if n else 0
+        if k == 0:
+            return "step", np.zeros((0, 2), np.int64)
+        starts = sig.t_ns[np.arange(k) * n]
+        ends = np.append(sig.t_ns[np.arange(1, k) * n], sig.t_ns[k * n - 1] + 1)
+        return "step", np.stack([starts, ends], 1).astype(np.int64)
+    return "window", seg.time_windows(
+        data.t_start_ns, data.t_end_ns, duration_s=params["window_s"], hop_s=params["hop_s"]
+    )
+
+
+def _windows(
+    data: RecordingData, params: dict[str, Any]
+) -> tuple[str, NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_], Counter[str], list[str]]:
+    """Cut the signal into equal-length windows (S, C, N) with a validity mask."""
+    sig = data.signals[params["modality"]]
+    kind, segments = _segments(data, sig, params)
+    ranges = seg.slice_signal(sig.t_ns, segments)
+    counts = ranges[:, 1] - ranges[:, 0]
+    n = params["samples"] or (int(np.median(counts)) if len(counts) else 0)
+    dropped: Counter[str] = Counter()
+    out = np.zeros((len(segments), len(sig.channels), max(n, 1)))
+    valid = np.zeros(len(segments), dtype=bool)
+    for i, (lo, hi) in enumerate(ranges.tolist()):
+        chunk = sig.values[lo:hi]
+        if hi - lo < max(params["min_fraction"] * n, 2):
+            dropped["too_few_samples"] += 1
+        elif not np.isfinite(chunk).all():
+            dropped["non_finite_samples"] += 1
+        else:
+            out[i] = seg.resample_window(chunk, n).T
+            valid[i] = True
+    return kind, segments, out, valid, dropped, sig.channels
+
+
+def run_tactile(data: RecordingData, params: dict[str, Any], *, which: str) -> FeatureBlock:
+    """``tactile-stats`` / ``tactile-fft`` / ``tactile-stats+fft`` on any multichannel signal."""
+    sig = data.signals.get(params["modality"])
+    channels = sig.channels if sig is not None else CHANNELS.get(params["modality"], [])
+    names = (tactile.stats_names(channels) if "stats" in which else []) + (
+        tactile.fft_names(channels, params["fft_bins"]) if "fft" in which else []
+    )
+    if sig is None or not len(sig.t_ns):
+        return FeatureBlock.empty("step", names)
+    kind, segments, windows, valid, dropped, _ = _windows(data, params)
+    parts = []
+    if "stats" in which:
+        stats, ok = tactile.tactile_stats(windows)
+        parts.append(stats)
+        if n_flat := int((valid & ~ok).sum()):
+            dropped["constant_channel"] += n_flat
+        valid &= ok
+    if "fft" in which:
+        if windows.shape[2] < 2 * params["fft_bins"] + 1:
+            dropped["window_too_short_for_fft"] += int(valid.sum())
+            valid[:] = False
+            parts.append(np.zeros((len(windows), len(channels) * params["fft_bins"])))
+        else:
+            parts.append(tactile.tactile_fft(windows, bins=params["fft_bins"]))
+    if not len(segments):
+        dropped["no_whole_window"] += 1
+    return keep(kind, names, segments, np.concatenate(parts, axis=1), valid, dropped)
+
+
+def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``depth-quadtree``: Eq. 4 filter (when confidence maps exist) then quadtree stats."""
+    level = params["level"]
+    names = depth_features.quadtree_names(level)
+    frames = data.frames.get("depth")
+    if frames is None or not len(frames.t_ns):
+        return FeatureBlock.empty("frame", names)
+    dropped: Counter[str] = Counter()
+    filtered = []
+    valid = np.ones(len(frames.t_ns), dtype=bool)
+    for i, depth in enumerate(frames.data):
+        conf = frames.confidence[i] if frames.confidence else None
+        if params["filter"]:
+            if conf is None:
+                dropped["no_confidence_map"] += 1
+                valid[i] = False
+                filtered.append(np.zeros_like(depth, dtype=np.float32))
+                continue
+            out, empty = depth_features.confidence_filter(depth, conf)
+            if empty:
+                dropped["pixels_without_confidence"] += empty
+            filtered.append(out)
+        else:
+            filtered.append(np.nan_to_num(np.asarray(depth, dtype=np.float32), nan=0.0))
+    values = np.zeros((len(filtered), len(names)))
+    for shape in sorted({f.shape for f in filtered}):  # topics of other sizes: each alone
+        idx = [i for i, f in enumerate(filtered) if f.shape == shape]
+        stack = np.stack([filtered[i] for i in idx])
+        values[idx] = depth_features.quadtree_features(stack, level=level)
+    segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
+    return keep("frame", names, segments, values, valid, dropped)
+
+
+AB_PAPER = (0.0616, 0.0303, 9.8217)  # seed 000: the AHRS bias a_b, m/s²
+ACCEL_NAMES = ["ax_mean", "ax_std", "ay_mean", "ay_std", "az_mean", "az_std"]
+
+
+def run_accel_trial(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``accel-trial``: mean and std of the bias-compensated a_x, a_y, a_z of one trial.
+
+    The bias is ``params["bias"]`` (the paper's a_b by default) or, with ``bias = "static"``,
+    the mean of the first ``static_s`` seconds (the robot standing). With ``part =
+    "walking"`` only samples between the first ``step_start`` and the last ``step_end``
+    count.
+    """
+    imu = data.signals.get("imu")
+    if imu is None or not len(imu.t_ns):
+        return FeatureBlock.empty("trial", ACCEL_NAMES)
+    acc = imu.values[:, [imu.channels.index(c) for c in ("ax", "ay", "az")]]
+    t = imu.t_ns
+    if params["bias"] == "static":
+        still = t < t[0] + round(params["static_s"] * 1e9)
+        bias = acc[still].mean(axis=0)
+    else:
+        bias = np.asarray(params["bias"], dtype=np.float64)
+    lo, hi = int(t[0]), int(t[-1]) + 1
+    if params["part"] == "walking" and data.events is not None:
+        steps = seg.steps_from_events(data.events)
+        if len(steps):
+            lo, hi = int(steps[:, 0].min()), int(steps[:, 1].max())
+    inside = (t >= lo) & (t < hi)
+    part = acc[inside] - bias
+    dropped: Counter[str] = Counter()
+    valid = np.array([len(part) >= 2 and bool(np.isfinite(part).all())])
+    values = np.zeros((1, 6))
+    if valid[0]:
+        values[0] = np.column_stack([part.mean(axis=0), part.std(axis=0)]).ravel()
+    else:
+        dropped["trial_without_finite_samples"] += 1
+    return keep("trial", ACCEL_NAMES, np.array([[lo, hi]], np.int64), values, valid, dropped)

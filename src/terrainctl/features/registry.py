@@ -1,0 +1,75 @@
+"""The explicit registry of extractors: name → version, inputs, default parameters, runner."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+from terrainctl.features import extractors as ex
+from terrainctl.features.blocks import FeatureBlock
+from terrainctl.features.inputs import RecordingData
+
+Runner = Callable[[RecordingData, dict[str, Any]], FeatureBlock]
+
+_MULTICHANNEL = {
+    "modality": "ft",  # ft, imu or joints
+    "segmentation": "auto",  # auto, step, contact, fixed, window
+    "samples": 400,  # samples per window after resampling (0 = median count)
+    "min_fraction": 0.8,  # windows with fewer than this × samples are dropped
+    "window_s": 1.7,
+    "hop_s": 0.5,
+    "contact_on_n": 5.0,
+    "contact_off_n": 2.0,
+    "fft_bins": 24,
+}
+
+
+@dataclass(frozen=True)
+class Extractor:
+    """One extractor: what it reads, its parameters and the function that runs it."""
+
+    name: str
+    version: str
+    reads: tuple[str, ...]
+    defaults: dict[str, Any]
+    run: Runner
+    summary: str
+
+
+EXTRACTORS: dict[str, Extractor] = {
+    e.name: e
+    for e in (
+        Extractor("tactile-stats", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+                  partial(ex.run_tactile, which="stats"),
+                  "seed 000 Eq. 2: variance, skewness, kurtosis, 5th moment per channel"),
+        Extractor("tactile-fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+                  partial(ex.run_tactile, which="fft"),
+                  "|FFT| bins 1..24 per channel (DC dropped)"),
+        Extractor("tactile-stats+fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+                  partial(ex.run_tactile, which="stats+fft"), "tactile-stats and tactile-fft"),
+        Extractor("depth-quadtree", "1", ("depth",), {"level": 3, "filter": True},
+                  ex.run_depth_quadtree,
+                  "seed 002: Eq. 4 confidence filter, quadtree min/max/mean/std"),
+        Extractor("accel-trial", "1", ("imu", "gait"),
+                  {"bias": list(ex.AB_PAPER), "static_s": 0.5, "part": "walking"},
+                  ex.run_accel_trial,
+                  "seed 000 §5: bias-compensated acceleration mean and std per trial"),
+    )
+}  # fmt: skip
+
+
+def resolve(name: str, params: dict[str, Any] | None = None) -> tuple[Extractor, dict[str, Any]]:
+    """The extractor ``name`` and its parameters (defaults updated by ``params``)."""
+    if name not in EXTRACTORS:
+        msg = f"unknown extractor {name!r} (available: {', '.join(EXTRACTORS)})"
+        raise KeyError(msg)
+    extractor = EXTRACTORS[name]
+    merged = dict(extractor.defaults)
+    unknown = set(params or {}) - set(merged)
+    if unknown:
+        msg = f"extractor {name}: unknown parameter(s) {', '.join(sorted(unknown))}"
+        raise KeyError(msg)
+    merged.update(params or {})
+    return extractor, merged

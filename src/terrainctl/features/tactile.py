@@ -1,0 +1,67 @@
+"""Tactile (and any multichannel signal) window features of seed 000, Eq. 2.
+
+Windows come as one array ``(W, C, N)``: W windows of C channels and N samples. Moments
+are *population* moments (divide by N, like ``scipy.stats.moment`` and ``skew`` /
+``kurtosis`` with ``bias=True``); kurtosis is Fisher's (normal → 0); the fifth central
+moment is the raw moment, not standardised. FFT features are ``|rfft(x)|`` bins 1..24
+(the DC bin dropped) of each channel, unnormalised.
+
+A window with a constant channel has no skewness or kurtosis: :func:`tactile_stats` marks
+it invalid (the caller drops and counts it) instead of returning NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+STATS = ("var", "skew", "kurt", "m5")
+
+
+def _check(windows: NDArray[np.float64], min_samples: int) -> NDArray[np.float64]:
+    x = np.asarray(windows, dtype=np.float64)
+    if x.ndim != 3:
+        msg = f"windows must have shape (W, C, N), got {x.shape}"
+        raise ValueError(msg)
+    if x.shape[2] < min_samples:
+        msg = f"windows of {x.shape[2]} samples are too short (need >= {min_samples})"
+        raise ValueError(msg)
+    return x
+
+
+def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Per channel variance, skewness, kurtosis, 5th central moment.
+
+    Returns (features (W, 4·C) ordered channel by channel as :data:`STATS`, valid (W,)).
+    """
+    x = _check(windows, 2)
+    d = x - x.mean(axis=2, keepdims=True)
+    d2 = d * d
+    m2 = d2.mean(axis=2)
+    m3 = (d2 * d).mean(axis=2)
+    m4 = (d2 * d2).mean(axis=2)
+    m5 = (d2 * d2 * d).mean(axis=2)
+    valid = np.all(m2 > 0, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        skew = m3 / m2**1.5
+        kurt = m4 / (m2 * m2) - 3.0
+    out = np.stack([m2, skew, kurt, m5], axis=2).reshape(len(x), 4 * x.shape[1])
+    out[~valid] = 0.0
+    return out, valid
+
+
+def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
+    """Per channel ``|FFT|`` bins 1..``bins`` → (W, bins·C), channel by channel."""
+    x = _check(windows, 2 * bins + 1)
+    spectrum = np.abs(np.fft.rfft(x, axis=2))[:, :, 1 : bins + 1]
+    return spectrum.reshape(len(x), bins * x.shape[1])
+
+
+def stats_names(channels: list[str]) -> list[str]:
+    """Column names of :func:`tactile_stats`: ``fx_var, fx_skew, ...``."""
+    return [f"{c}_{s}" for c in channels for s in STATS]
+
+
+def fft_names(channels: list[str], bins: int = 24) -> list[str]:
+    """Column names of :func:`tactile_fft`: ``fx_fft01 ... tz_fft24``."""
+    return [f"{c}_fft{k:02d}" for c in channels for k in range(1, bins + 1)]

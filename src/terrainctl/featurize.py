@@ -1,0 +1,184 @@
+"""``terrainctl features``: captures → one feature table per extractor.
+
+Each table ``FEATURES/<extractor>.parquet`` has one row per sample: ``sample_id``,
+``recording_id``, ``label``, ``group``, ``split``, ``t_start_ns``, ``t_end_ns`` and the
+named float64 feature columns; its file metadata names the extractor, its version, its
+parameters and a hash of the feature names. Recordings run in parallel (joblib); rows
+come out in recording order whatever the number of jobs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from terrainctl import __version__
+from terrainctl.errors import ConfigError, TerrainctlError
+from terrainctl.features.blocks import FeatureBlock
+from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
+from terrainctl.io.capture_reader import read_recording, read_recordings
+from terrainctl.io.dataset import validate
+from terrainctl.io.tables import write_table_atomic
+
+# the extractor run by default when a recording has this capture modality
+AUTO = {"ft": "tactile-stats+fft", "depth": "depth-quadtree", "cloud": "cloud-patch",
+        "rgb": "vision-hsv"}  # fmt: skip
+
+
+class FeatureError(TerrainctlError):
+    """An extractor failed on a recording (the message names both)."""
+
+    exit_code = 3
+
+
+@dataclass
+class ExtractorSummary:
+    """Samples written by one extractor and the samples dropped, by reason."""
+
+    name: str
+    path: Path
+    recordings: int = 0
+    samples: int = 0
+    features: int = 0
+    dropped: Counter[str] = field(default_factory=Counter)
+
+
+def load_params(path: Path | None) -> dict[str, dict[str, Any]]:
+    """Per-extractor parameters from a ``features.toml`` (validated by its JSON Schema)."""
+    if path is None:
+        return {}
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        msg = f"{path}: not a readable TOML file ({err})"
+        raise ConfigError(msg) from None
+    validate(doc, "features", path)
+    return {name: dict(values) for name, values in doc.items()}
+
+
+def _choose(names: list[str] | None, rows: list[dict[str, Any]]) -> list[str]:
+    if names:
+        unknown = [n for n in names if n not in EXTRACTORS]
+        if unknown:
+            msg = f"--extractor {unknown[0]!r}: unknown (available: {', '.join(EXTRACTORS)})"
+            raise ConfigError(msg)
+        return list(dict.fromkeys(names))
+    present = {m for r in rows for m, n in (r["tables"] or []) if n}
+    chosen = [AUTO[m] for m in AUTO if m in present and AUTO[m] in EXTRACTORS]
+    if "imu" in present and "gait" in present and "ft" not in present:
+        chosen.append("accel-trial")
+    if not chosen:
+        msg = "no capture table an extractor can read; name one with --extractor"
+        raise ConfigError(msg)
+    return chosen
+
+
+def _run_one(
+    captures: Path, row: dict[str, Any], extractor: Extractor, params: dict[str, Any]
+) -> FeatureBlock:
+    data = read_recording(captures, row, (*extractor.reads, "camera_info"))
+    try:
+        return extractor.run(data, params)
+    except (ValueError, KeyError) as err:
+        where = f"recording {row['source']} ({row['recording_id']})"
+        msg = f"extractor {extractor.name} on {where}: {err}"
+        raise FeatureError(msg) from None
+
+
+def _table(blocks: list[FeatureBlock], rows: list[dict[str, Any]], names: list[str]) -> pa.Table:
+    ids, rec, label, group, split, t0, t1, values = [], [], [], [], [], [], [], []
+    for block, row in zip(blocks, rows, strict=True):
+        n = len(block.ordinals)
+        ids += block.sample_ids(row["recording_id"])
+        rec += [row["recording_id"]] * n
+        label += [row["label"]] * n
+        group += [row["group"]] * n
+        split += [row["split"]] * n
+        t0.append(block.segments[:, 0])
+        t1.append(block.segments[:, 1])
+        values.append(block.values)
+    matrix = np.concatenate(values) if values else np.zeros((0, len(names)))
+    columns: dict[str, Any] = {
+        "sample_id": pa.array(ids, pa.string()),
+        "recording_id": pa.array(rec, pa.string()),
+        "label": pa.array(label, pa.string()),
+        "group": pa.array(group, pa.string()),
+        "split": pa.array(split, pa.string()),
+        "t_start_ns": pa.array(np.concatenate(t0) if t0 else [], pa.int64()),
+        "t_end_ns": pa.array(np.concatenate(t1) if t1 else [], pa.int64()),
+    }
+    for k, name in enumerate(names):
+        columns[name] = pa.array(matrix[:, k], pa.float64())
+    return pa.table(columns)
+
+
+def names_hash(names: list[str]) -> str:
+    """sha256 of the feature names in order (a model card checks it)."""
+    return hashlib.sha256("\n".join(names).encode()).hexdigest()
+
+
+def ensure_captures(source: Path, out: Path) -> Path:
+    """``source`` if it holds captures, else ingest the dataset into ``out/.captures``.
+
+    The cache is an ordinary captures folder: a re-run ingests only what changed.
+    """
+    if (source / "recordings.parquet").is_file():
+        return source
+    from terrainctl.ingest import ingest
+
+    cache = out / ".captures"
+    ingest(source, cache, keep_going=True)
+    return cache
+
+
+def extract_features(
+    captures: Path,
+    out: Path,
+    *,
+    extractors: list[str] | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
+    jobs: int = 1,
+    on_extractor: Callable[[str, int], None] | None = None,
+) -> list[ExtractorSummary]:
+    """Run the chosen extractors over every ingested recording of ``captures``."""
+    from joblib import Parallel, delayed
+
+    rows = [r for r in read_recordings(captures) if r["error"] is None]
+    chosen = _choose(extractors, rows)
+    summaries = []
+    for name in chosen:
+        try:
+            extractor, merged = resolve(name, (params or {}).get(name))
+        except KeyError as err:
+            raise ConfigError(str(err.args[0])) from None
+        if on_extractor is not None:
+            on_extractor(name, len(rows))
+        blocks: list[FeatureBlock] = Parallel(n_jobs=jobs)(
+            delayed(_run_one)(captures, row, extractor, merged) for row in rows
+        )
+        names = blocks[0].names if blocks else []
+        used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
+        table = _table([b for b, _ in used], [r for _, r in used], names)
+        meta = {
+            "terrainctl.extractor": name,
+            "terrainctl.extractor_version": extractor.version,
+            "terrainctl.params": json.dumps(merged, sort_keys=True),
+            "terrainctl.feature_names_sha256": names_hash(names),
+            "terrainctl.version": __version__,
+        }
+        path = out / f"{name}.parquet"
+        write_table_atomic(table.replace_schema_metadata(meta), path)
+        summary = ExtractorSummary(name, path, len(used), table.num_rows, len(names))
+        for block in blocks:
+            summary.dropped.update(block.dropped)
+        summaries.append(summary)
+    return summaries

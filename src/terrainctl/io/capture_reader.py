@@ -1,0 +1,146 @@
+"""Read one recording's canonical capture tables back into numpy containers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from terrainctl.errors import DatasetError
+from terrainctl.features.inputs import (
+    Clouds,
+    Events,
+    Frames,
+    Intrinsics,
+    RecordingData,
+    Signal,
+)
+from terrainctl.io.tables import confidence_array, row_array
+
+SIGNAL_COLUMNS = {
+    "ft": ["fx", "fy", "fz", "tx", "ty", "tz"],
+    "imu": ["ax", "ay", "az", "gx", "gy", "gz"],
+}
+
+
+def read_recordings(captures: Path) -> list[dict[str, Any]]:
+    """Rows of ``captures/recordings.parquet`` (DatasetError when it is missing)."""
+    path = captures / "recordings.parquet"
+    if not path.is_file():
+        msg = f"{captures}: no recordings.parquet; run `terrainctl ingest` into it first"
+        raise DatasetError(msg)
+    rows: list[dict[str, Any]] = pq.read_table(path).to_pylist()
+    return rows
+
+
+def _table(captures: Path, modality: str, rid: str, columns: list[str] | None = None) -> Any:
+    path = captures / modality / f"{rid}.parquet"
+    if not path.is_file():
+        return None
+    table = pq.read_table(path, columns=columns)
+    if table.num_rows == 0:
+        return None
+    return table.sort_by([("t_ns", "ascending")]) if "t_ns" in table.column_names else table
+
+
+def _main_topic(table: Any) -> Any:
+    """Rows of the topic with the most messages (a modality may come from several topics)."""
+    topics = table["topic"].to_pylist()
+    if len(set(topics)) == 1:
+        return table
+    main = max(sorted(set(topics)), key=topics.count)
+    import pyarrow.compute as pc
+
+    return table.filter(pc.equal(table["topic"], main))
+
+
+def _signal(captures: Path, modality: str, rid: str) -> Signal | None:
+    if modality == "joints":
+        return _joints(captures, rid)
+    columns = SIGNAL_COLUMNS[modality]
+    table = _table(captures, modality, rid, ["t_ns", "topic", *columns])
+    if table is None:
+        return None
+    table = _main_topic(table)
+    values = np.column_stack([table[c].to_numpy(zero_copy_only=False) for c in columns])
+    return Signal(table["t_ns"].to_numpy(), values.astype(np.float64), list(columns))
+
+
+def _joints(captures: Path, rid: str) -> Signal | None:
+    table = _table(captures, "joints", rid)
+    if table is None:
+        return None
+    table = _main_topic(table)
+    rows = table.to_pylist()
+    names = rows[0]["name"]
+    fields = [f for f in ("position", "velocity", "effort") if len(rows[0][f]) == len(names)]
+    channels = [f"{n}_{f}" for f in fields for n in names]
+    values = np.full((len(rows), len(channels)), np.nan)
+    for i, row in enumerate(rows):
+        if row["name"] == names:
+            values[i] = [v for f in fields for v in (row[f] or [np.nan] * len(names))]
+    return Signal(table["t_ns"].to_numpy(), values, channels)
+
+
+def _events(captures: Path, rid: str) -> Events | None:
+    table = _table(captures, "gait", rid)
+    if table is None:
+        return None
+    return Events(
+        table["t_ns"].to_numpy(),
+        table["event"].to_pylist(),
+        table["index"].to_numpy().astype(np.int64),
+        table["leg"].to_numpy().astype(np.int64),
+    )
+
+
+def _frames(captures: Path, modality: str, rid: str) -> Frames | None:
+    table = _table(captures, modality, rid)
+    if table is None:
+        return None
+    rows = table.to_pylist()  # every topic: each frame is its own sample
+    column = "depth" if modality == "depth" else "rgb"
+    data = [row_array(r, column, modality) for r in rows]
+    confidence = [confidence_array(r) for r in rows] if modality == "depth" else []
+    return Frames(table["t_ns"].to_numpy(), data, confidence)
+
+
+def _clouds(captures: Path, rid: str) -> Clouds | None:
+    table = _table(captures, "cloud", rid)
+    if table is None:
+        return None
+    rows = table.to_pylist()
+    return Clouds(table["t_ns"].to_numpy(), [row_array(r, "points", "cloud") for r in rows])
+
+
+def _intrinsics(captures: Path, rid: str) -> Intrinsics | None:
+    table = _table(captures, "camera_info", rid, ["t_ns", "k"])
+    if table is None:
+        return None
+    k = table["k"][0].as_py()
+    return Intrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5])
+
+
+def read_recording(captures: Path, row: dict[str, Any], needs: tuple[str, ...]) -> RecordingData:
+    """The captures of recording ``row`` (from recordings.parquet) that ``needs`` names."""
+    rid = row["recording_id"]
+    signals: dict[str, Signal] = {}
+    for modality in ("ft", "imu", "joints"):
+        if modality in needs and (sig := _signal(captures, modality, rid)) is not None:
+            signals[modality] = sig
+    frames: dict[str, Frames] = {}
+    for modality in ("depth", "rgb"):
+        if modality in needs and (fr := _frames(captures, modality, rid)) is not None:
+            frames[modality] = fr
+    return RecordingData(
+        recording_id=rid,
+        t_start_ns=int(row["t_start_ns"] or 0),
+        t_end_ns=int(row["t_end_ns"] or 0),
+        signals=signals,
+        events=_events(captures, rid) if "gait" in needs else None,
+        frames=frames,
+        clouds=_clouds(captures, rid) if "cloud" in needs else None,
+        intrinsics=_intrinsics(captures, rid) if "camera_info" in needs else None,
+    )

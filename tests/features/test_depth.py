@@ -1,0 +1,73 @@
+"""Eq. 4 filter and quadtree statistics: golden values on constant, ramp and hand cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from terrainctl.features.depth import (
+    confidence_filter,
+    quadtree_features,
+    quadtree_names,
+    region_count,
+)
+
+
+@pytest.mark.parametrize(("level", "n"), [(1, 4), (2, 20), (3, 84), (4, 340), (5, 1364)])
+def test_feature_counts_per_level(level: int, n: int) -> None:
+    frames = np.ones((2, 240, 320))
+    assert quadtree_features(frames, level=level).shape == (2, n)
+    assert len(quadtree_names(level)) == n == 4 * region_count(level)
+
+
+def test_constant_frame() -> None:
+    feats = quadtree_features(np.full((240, 320), 1.5), level=3).reshape(21, 4)
+    np.testing.assert_allclose(feats, np.tile([1.5, 1.5, 1.5, 0.0], (21, 1)), atol=1e-7)
+
+
+def test_ramp_frame() -> None:
+    # depth = column index: the left half at level 2 holds columns 0..159
+    ramp = np.tile(np.arange(320, dtype=np.float64), (240, 1))
+    feats = quadtree_features(ramp, level=2).reshape(5, 4)
+    whole, top_left, top_right = feats[0], feats[1], feats[2]
+    assert whole.tolist()[:3] == [0.0, 319.0, 159.5]
+    assert whole[3] == pytest.approx(np.std(np.arange(320)), rel=1e-6)
+    assert top_left.tolist()[:3] == [0.0, 159.0, 79.5]
+    assert top_right.tolist()[:3] == [160.0, 319.0, 239.5]
+    assert top_left[3] == pytest.approx(np.std(np.arange(160)), rel=1e-6)
+
+
+def test_matches_a_per_region_loop_on_odd_sizes() -> None:
+    rng = np.random.default_rng(1)
+    frame = 1 + rng.random((241, 317))
+    feats = quadtree_features(frame, level=3)[0]
+    want = []
+    for lv in range(1, 4):
+        g = 2 ** (lv - 1)
+        for r in range(g):
+            for c in range(g):
+                reg = frame[r * 241 // g : (r + 1) * 241 // g, c * 317 // g : (c + 1) * 317 // g]
+                want += [reg.min(), reg.max(), reg.mean(), reg.std()]
+    np.testing.assert_allclose(feats, want, rtol=1e-6)
+
+
+def test_confidence_filter_hand_case() -> None:
+    depth = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])
+    conf = np.array([[1.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 0.0]])
+    out, empty = confidence_filter(depth, conf)
+    # centre: (1·1 + 5·3) / 4; corner (0,0) sees (0,0) and (1,1): same; (2,2) sees only (1,1)
+    assert out[1, 1] == pytest.approx(4.0)
+    assert out[0, 0] == pytest.approx(4.0)
+    assert out[2, 2] == pytest.approx(5.0)
+    assert empty == 0
+
+
+def test_zero_confidence_neighbourhood_is_zero_and_counted() -> None:
+    depth = np.full((5, 5), 2.0)
+    conf = np.zeros((5, 5))
+    conf[0, 0] = 1.0
+    depth[4, 4] = np.nan
+    out, empty = confidence_filter(depth, conf)
+    assert np.isfinite(out).all()
+    assert out[0, 0] == pytest.approx(2.0) and out[4, 4] == 0.0
+    assert empty == 25 - 4  # only the 2x2 corner sees pixel (0, 0)

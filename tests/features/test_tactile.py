@@ -1,0 +1,61 @@
+"""Eq. 2 tactile features against scipy.stats and hand-computed FFT bins."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from terrainctl.features.tactile import fft_names, stats_names, tactile_fft, tactile_stats
+
+
+def test_moments_match_scipy_population_definitions() -> None:
+    rng = np.random.default_rng(0)
+    windows = rng.gamma(2.0, size=(5, 6, 400))
+    feats, valid = tactile_stats(windows)
+    assert feats.shape == (5, 24) and valid.all()
+    got = feats.reshape(5, 6, 4)
+    np.testing.assert_allclose(got[..., 0], np.var(windows, axis=2), rtol=1e-12)
+    np.testing.assert_allclose(got[..., 1], stats.skew(windows, axis=2, bias=True), rtol=1e-10)
+    np.testing.assert_allclose(
+        got[..., 2], stats.kurtosis(windows, axis=2, fisher=True, bias=True), rtol=1e-10
+    )
+    np.testing.assert_allclose(got[..., 3], stats.moment(windows, 5, axis=2), rtol=1e-10)
+
+
+def test_hand_computed_moments() -> None:
+    # x = [0, 0, 0, 4]: mean 1, deviations [-1, -1, -1, 3]
+    x = np.array([[[0.0, 0.0, 0.0, 4.0]]])
+    ((var, skew, kurt, m5),) = tactile_stats(x)[0]
+    assert var == 3.0  # (1 + 1 + 1 + 9) / 4
+    assert skew == pytest.approx(6.0 / 3.0**1.5)  # m3 = (-3 + 27) / 4 = 6
+    assert kurt == pytest.approx(21.0 / 9.0 - 3.0)  # m4 = (3 + 81) / 4 = 21
+    assert m5 == 60.0  # (-3 + 243) / 4
+
+
+def test_constant_channel_is_invalid_not_nan() -> None:
+    x = np.zeros((2, 2, 50))
+    x[0, :, ::2] = 1.0
+    x[1, 1] = np.linspace(0, 1, 50)  # channel 0 constant in window 1
+    feats, valid = tactile_stats(x)
+    assert valid.tolist() == [True, False]
+    assert np.isfinite(feats).all()
+
+
+def test_fft_bins_of_a_sine() -> None:
+    n = 400
+    t = np.arange(n)
+    # 3 cycles per window → all energy in bin 3, |X_3| = A·N/2; DC (offset 5) dropped
+    x = 5.0 + 2.0 * np.sin(2 * np.pi * 3 * t / n)
+    feats = tactile_fft(np.tile(x, (1, 6, 1)))
+    assert feats.shape == (1, 144)
+    first = feats[0, :24]
+    assert first[2] == pytest.approx(2.0 * n / 2)
+    assert np.delete(first, 2).max() < 1e-9
+
+
+def test_names_and_too_short_windows() -> None:
+    assert stats_names(["fx"]) == ["fx_var", "fx_skew", "fx_kurt", "fx_m5"]
+    assert fft_names(["fx"], 3) == ["fx_fft01", "fx_fft02", "fx_fft03"]
+    with pytest.raises(ValueError, match="too short"):
+        tactile_fft(np.zeros((1, 6, 40)))
