@@ -23,27 +23,48 @@ def confidence_filter(
     depth: NDArray[np.floating], confidence: NDArray[np.number]
 ) -> tuple[NDArray[np.float32], int]:
     """Eq. 4 on one frame (H, W): (filtered depth float32 m, number of pixels set to 0)."""
-    import cv2
-
     d = np.asarray(depth, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     if d.shape != c.shape or d.ndim != 2:
         msg = f"depth {d.shape} and confidence {c.shape} must be equal 2-D shapes"
         raise ValueError(msg)
+    out, empty = confidence_filter_frames(d[None], c[None])
+    return out[0], int(empty[0])
+
+
+def confidence_filter_frames(
+    depth: NDArray[np.floating], confidence: NDArray[np.number]
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """Eq. 4 on a stack (F, H, W): (filtered frames, pixels set to 0 per frame (F,)).
+
+    The frames are filtered in one OpenCV call: stacked with one zero-confidence row
+    between them, so no neighbourhood reaches into the next frame.
+    """
+    import cv2
+
+    d = np.asarray(depth, dtype=np.float32)
+    c = np.asarray(confidence, dtype=np.float32)
+    if d.shape != c.shape or d.ndim != 3:
+        msg = f"depth {d.shape} and confidence {c.shape} must be equal (F, H, W) shapes"
+        raise ValueError(msg)
+    f, h, w = d.shape
+    weighted = np.zeros((f, h + 1, w), dtype=np.float32)
+    weights = np.zeros((f, h + 1, w), dtype=np.float32)
     bad = ~np.isfinite(d)
-    if bad.any():
-        c = np.where(bad, np.float32(0), c)
+    if bad.any():  # NaN depth counts as confidence 0
         d = np.where(bad, np.float32(0), d)
+        c = np.where(bad, np.float32(0), c)
+    np.multiply(d, c, out=weighted[:, :h])
+    weights[:, :h] = c
     ones = np.ones(3, dtype=np.float32)
     border = cv2.BORDER_CONSTANT
-    num = cv2.sepFilter2D(d * c, -1, ones, ones, borderType=border)
-    den = cv2.sepFilter2D(c, -1, ones, ones, borderType=border)
+    num = cv2.sepFilter2D(weighted.reshape(-1, w), -1, ones, ones, borderType=border)
+    den = cv2.sepFilter2D(weights.reshape(-1, w), -1, ones, ones, borderType=border)
+    num = num.reshape(f, h + 1, w)[:, :h]
+    den = den.reshape(f, h + 1, w)[:, :h]
     empty = den <= 0
-    if empty.any():
-        den[empty] = 1.0
-        num[empty] = 0.0
-    filtered: NDArray[np.float32] = (num / den).astype(np.float32, copy=False)
-    return filtered, int(empty.sum())
+    out = np.divide(num, den, out=np.zeros((f, h, w), dtype=np.float32), where=~empty)
+    return out, empty.reshape(f, -1).sum(axis=1).astype(np.int64)
 
 
 def region_count(level: int) -> int:

@@ -122,29 +122,47 @@ def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBl
     if frames is None or not len(frames.t_ns):
         return FeatureBlock.empty("frame", names)
     dropped: Counter[str] = Counter()
-    filtered = []
-    valid = np.ones(len(frames.t_ns), dtype=bool)
-    for i, depth in enumerate(frames.data):
-        conf = frames.confidence[i] if frames.confidence else None
+    n = len(frames.t_ns)
+    valid = np.ones(n, dtype=bool)
+    values = np.zeros((n, len(names)))
+    confidence = frames.confidence or [None] * n
+    if params["filter"]:
+        valid = np.array([c is not None for c in confidence])
+        if missing := int((~valid).sum()):
+            dropped["no_confidence_map"] += missing
+    for shape in sorted({f.shape for f in frames.data}):  # topics of other sizes: each alone
+        idx = [i for i, f in enumerate(frames.data) if f.shape == shape and valid[i]]
+        if not idx:
+            continue
+        stack = np.stack([frames.data[i] for i in idx]).astype(np.float32)
         if params["filter"]:
-            if conf is None:
-                dropped["no_confidence_map"] += 1
-                valid[i] = False
-                filtered.append(np.zeros_like(depth, dtype=np.float32))
-                continue
-            out, empty = depth_features.confidence_filter(depth, conf)
-            if empty:
-                dropped["pixels_without_confidence"] += empty
-            filtered.append(out)
+            conf = np.stack([np.asarray(confidence[i]) for i in idx])
+            stack, empty = depth_features.confidence_filter_frames(stack, conf)
+            if total := int(empty.sum()):
+                dropped["pixels_without_confidence"] += total
         else:
-            filtered.append(np.nan_to_num(np.asarray(depth, dtype=np.float32), nan=0.0))
-    values = np.zeros((len(filtered), len(names)))
-    for shape in sorted({f.shape for f in filtered}):  # topics of other sizes: each alone
-        idx = [i for i, f in enumerate(filtered) if f.shape == shape]
-        stack = np.stack([filtered[i] for i in idx])
+            stack = np.nan_to_num(stack, nan=0.0)
         values[idx] = depth_features.quadtree_features(stack, level=level)
     segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
     return keep("frame", names, segments, values, valid, dropped)
+
+
+def run_vision_hsv(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``vision-hsv``: seed 000 Eq. 3 on every RGB frame (see :mod:`features.vision`)."""
+    from terrainctl.features.vision import hsv_features, hsv_names
+
+    names = list(hsv_names(params["bins"]))
+    frames = data.frames.get("rgb")
+    if frames is None or not len(frames.t_ns):
+        return FeatureBlock.empty("frame", names)
+    values = np.zeros((len(frames.t_ns), len(names)))
+    for shape in sorted({f.shape for f in frames.data}):
+        idx = [i for i, f in enumerate(frames.data) if f.shape == shape]
+        stack = np.stack([frames.data[i] for i in idx])
+        values[idx] = hsv_features(stack, crop=params["crop"], bins=params["bins"])
+    segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
+    valid = np.ones(len(values), dtype=bool)
+    return keep("frame", names, segments, values, valid, Counter())
 
 
 AB_PAPER = (0.0616, 0.0303, 9.8217)  # seed 000: the AHRS bias a_b, m/s²

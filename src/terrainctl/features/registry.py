@@ -52,6 +52,8 @@ EXTRACTORS: dict[str, Extractor] = {
         Extractor("depth-quadtree", "1", ("depth",), {"level": 3, "filter": True},
                   ex.run_depth_quadtree,
                   "seed 002: Eq. 4 confidence filter, quadtree min/max/mean/std"),
+        Extractor("vision-hsv", "1", ("rgb",), {"crop": 1.0, "bins": 10}, ex.run_vision_hsv,
+                  "seed 000 Eq. 3: HSV means, variances and histograms (circular hue)"),
         Extractor("accel-trial", "1", ("imu", "gait"),
                   {"bias": list(ex.AB_PAPER), "static_s": 0.5, "part": "walking"},
                   ex.run_accel_trial,
