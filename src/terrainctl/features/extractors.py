@@ -165,6 +165,22 @@ def run_vision_hsv(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
     return keep("frame", names, segments, values, valid, Counter())
 
 
+def run_cloud_patch(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``cloud-patch``: seed 000 Eq. 1 on the central 10×10 cm patch of every cloud."""
+    from terrainctl.features.cloud import CLOUD_NAMES, cloud_patches
+
+    names = list(CLOUD_NAMES)
+    clouds = data.clouds
+    if clouds is None or not len(clouds.t_ns):
+        return FeatureBlock.empty("patch", names)
+    values, valid = cloud_patches(clouds.points, **params)
+    dropped: Counter[str] = Counter()
+    if sparse := int((~valid).sum()):
+        dropped["patch_too_sparse"] += sparse
+    segments = np.stack([clouds.t_ns, clouds.t_ns + 1], axis=1)
+    return keep("patch", names, segments, values, valid, dropped)
+
+
 AB_PAPER = (0.0616, 0.0303, 9.8217)  # seed 000: the AHRS bias a_b, m/s²
 ACCEL_NAMES = ["ax_mean", "ax_std", "ay_mean", "ay_std", "az_mean", "az_std"]
 
