@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+PRESETS ?= gait-grid bounce5
+BOUNCE_FEATURES ?= --extractor vision-hsv
 
 .PHONY: demo test lint fixtures bench clean
 
@@ -13,9 +15,17 @@ $(STAMP): pyproject.toml
 	rm -f $(VENV)/.installed-*
 	touch $(STAMP)
 
-## demo: ingest the shipped fixture dataset and print the summary
+## demo: the fixture dataset and every simulated world through every stage that exists
 demo: $(STAMP)
-	$(BIN)/terrainctl ingest fixtures/dataset -o demo-out/captures --force
+	$(BIN)/terrainctl ingest fixtures/dataset -o demo-out/fixtures/captures --force
+	for preset in $(PRESETS); do \
+	  $(BIN)/terrainctl synth-dataset demo-out/$$preset/logs --preset $$preset --scale small && \
+	  $(BIN)/terrainctl ingest demo-out/$$preset/logs -o demo-out/$$preset/captures && \
+	  $(BIN)/terrainctl features demo-out/$$preset/captures -o demo-out/$$preset/features \
+	    $$(case $$preset in gait-grid) echo --extractor accel-trial;; \
+	                        bounce5) echo $(BOUNCE_FEATURES);; esac) \
+	    || exit 1; \
+	done
 
 ## test: lint, type-check, and run every test (the real-file corpus too when ../shared/realbags exists)
 test: $(STAMP) lint
