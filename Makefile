@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 PRESETS ?= gait-grid bounce5
-BOUNCE_FEATURES ?= --extractor vision-hsv
+BOUNCE_FEATURES ?= --extractor bounce
 
 .PHONY: demo test lint fixtures bench clean
 

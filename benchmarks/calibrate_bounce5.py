@@ -1,14 +1,15 @@
 """How hard is preset ``bounce5`` to classify with seed 001's pipeline? And its energy table.
 
 For every run of the preset (generated in memory with :func:`bounce5.run_recording`, the same
-arrays the log files hold) the paper's pipeline is applied to the camera images:
+arrays the log files hold) the paper's pipeline, :mod:`terrainctl.features.bounce`
+(``track_markers``, ``roll_bounce``, ``cycle_features``), is applied to the camera images:
 
 1. find the two markers in the first frame (Otsu threshold, the two largest blobs) and track
    them with SSD template matching (``cv2.matchTemplate`` TM_SQDIFF in a window around the
    last position, parabolic sub-pixel peak, template refreshed every ``REFRESH`` frames);
 2. roll φ from the angle of the feature line (Eq. 1) minus its run mean (Eq. 2); the line
-   centre relative to the image centre (Eq. 3) rotated by −φ (Eq. 4); bounce
-   θ = −arctan(y / f) (Eq. 5), f from the CameraInfo;
+   centre relative to the image centre (Eq. 3) rotated by −φ̂ (Eq. 4); bounce
+   θ = −arctan(y / f) (Eq. 5), f and the image centre from the CameraInfo;
 3. cut θ into gait cycles at the ``cycle_start`` / ``cycle_end`` events, remove each cycle's
    least-squares line (Eq. 6), low-pass it (4th-order Butterworth, zero phase, ``CUTOFF_HZ``);
 4. features per cycle: FFT-all = |FFT| of bins 1..15 (bin 0 is ~0 after Eq. 6) divided by the
@@ -37,9 +38,7 @@ from multiprocessing import Pool
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis, QuadraticDiscriminantAnalysis
 from sklearn.model_selection import GroupShuffleSplit, ShuffleSplit
 from sklearn.pipeline import make_pipeline
@@ -47,6 +46,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from terrainctl.features.bounce import cycle_features, roll_bounce, track_markers
 from terrainctl.synthetic import bounce5
 
 CUTOFF_HZ = 5.0
@@ -63,72 +63,6 @@ PAPER_TABLE_V = {
 PAPER_QDA_FFT = "Table II, QDA FFT-all: total 83, carpet 96, BB 89, chip 70, foam 92, rock 67"
 
 
-def find_markers(frame: np.ndarray) -> list[tuple[float, float, int]]:
-    """Centres (x, y) and half-sizes of the two largest bright blobs, left one first."""
-    _, mask = cv2.threshold(frame, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    count, _, stats, cents = cv2.connectedComponentsWithStats(mask)
-    best = sorted(range(1, count), key=lambda k: -stats[k, cv2.CC_STAT_AREA])[:2]
-    found = [(float(cents[k][0]), float(cents[k][1]),
-              int(max(stats[k, 2], stats[k, 3]) // 2) + 2) for k in best]  # fmt: skip
-    return sorted(found)
-
-
-def _subpixel(ssd: np.ndarray, x: int, y: int) -> tuple[float, float]:
-    def peak(a: float, b: float, c: float) -> float:
-        den = a - 2 * b + c
-        return 0.0 if den <= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
-
-    dx = peak(*ssd[y, x - 1 : x + 2]) if 0 < x < ssd.shape[1] - 1 else 0.0
-    dy = peak(*ssd[y - 1 : y + 2, x]) if 0 < y < ssd.shape[0] - 1 else 0.0
-    return x + dx, y + dy
-
-
-def track(frames: np.ndarray) -> np.ndarray:
-    """SSD template tracking of the two markers: (N, 2, 2) pixel (x, y) per frame and marker."""
-    frames = frames.astype(np.float32)
-    out = np.zeros((len(frames), 2, 2))
-    for m, (x0, y0, half) in enumerate(find_markers(frames[0].astype(np.uint8))):
-        x, y = x0, y0
-        size = (2 * half + 1, 2 * half + 1)
-        tmpl = cv2.getRectSubPix(frames[0], size, (x, y))
-        for i, img in enumerate(frames):
-            if i and i % REFRESH == 0:
-                tmpl = cv2.getRectSubPix(frames[i - 1], size, (x, y))
-            win = cv2.getRectSubPix(img, (size[0] + 2 * SEARCH_PX, size[1] + 2 * SEARCH_PX),
-                                    (round(x), round(y)))  # fmt: skip
-            ssd = cv2.matchTemplate(win, tmpl, cv2.TM_SQDIFF)
-            _, _, (bx, by), _ = cv2.minMaxLoc(ssd)
-            sx, sy = _subpixel(ssd, bx, by)
-            x, y = round(x) + sx - SEARCH_PX, round(y) + sy - SEARCH_PX
-            out[i, m] = x, y
-    return out
-
-
-def gait_bounce(points: np.ndarray, width: int, height: int, focal: float) -> np.ndarray:
-    """Roll-compensated gait bounce θ (rad) per frame from two tracked features (Eqs. 1-5)."""
-    (x1, y1), (x2, y2) = points[:, 0].T, points[:, 1].T
-    phi = np.arctan((y2 - y1) / (x2 - x1))  # Eq. 1
-    phi_hat = phi - phi.mean()  # Eq. 2
-    xc, yc = (x1 + x2) / 2 - (width - 1) / 2, (y1 + y2) / 2 - (height - 1) / 2  # Eq. 3
-    y_roll = xc * np.sin(-phi_hat) + yc * np.cos(-phi_hat)  # Eq. 4
-    return np.arctan(y_roll / focal)  # Eq. 5 with image y down: nose up > 0
-
-
-def cycle_features(theta: np.ndarray, t_s: np.ndarray, bounds: list[tuple[float, float]]
-                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """FFT-all (C, 15) and Raw (C, 20) features of each cycle [start, end) of ``theta``."""
-    sos = butter(4, CUTOFF_HZ, fs=bounce5.CAMERA_HZ, output="sos")
-    fft, raw = [], []
-    for start, end in bounds:
-        seg = theta[(t_s >= start) & (t_s < end)]
-        k = np.arange(len(seg))
-        seg = seg - np.polyval(np.polyfit(k, seg, 1), k)  # Eq. 6
-        seg = sosfiltfilt(sos, seg, padtype="odd", padlen=min(len(seg) - 1, 30))
-        fft.append(np.abs(np.fft.rfft(seg))[1 : N_FFT + 1] / len(seg))
-        raw.append(np.interp(np.linspace(0, len(seg) - 1, N_RAW), k, seg))
-    return np.array(fft), np.array(raw)
-
-
 def one_run(job: tuple[int, str, str, str, int, bool]) -> dict[str, Any]:
     """Features, labels and energy of one run."""
     seed, scale, terrain, gait, run, truth = job
@@ -136,32 +70,38 @@ def one_run(job: tuple[int, str, str, str, int, bool]) -> dict[str, Any]:
     if truth:
         motion = bounce5.run_motion(seed, terrain, gait, run, n_cycles)
         step = int(bounce5.SIM_HZ / bounce5.CAMERA_HZ)
-        theta, t_s = motion.pitch[::step], motion.t_s[::step]
-        bounds = list(zip(motion.cycle_s[:-1], motion.cycle_s[1:], strict=True))
+        theta, roll = motion.pitch[::step], motion.roll[::step]
+        t_ns = np.round(motion.t_s[::step] * 1e9).astype(np.int64)
+        edges = np.round(motion.cycle_s * 1e9).astype(np.int64)
+        cycles = np.stack([edges[:-1], edges[1:]], axis=1)
         energy, distance = np.nan, float(motion.x_m[-1])
     else:
         rec, _ = bounce5.run_recording(seed, scale, terrain, gait, run)
         s = {st.topic: st for st in rec.streams}
-        img, info = s["/camera/image"], s["/camera/camera_info"].fields
-        t0 = int(img.t_ns[0])
-        t_s = (img.t_ns - t0) / 1e9
+        img, k = s["/camera/image"], s["/camera/camera_info"].fields["k"]
+        t_ns = img.t_ns
         ev = s["/gait/events"]
-        starts = {int(i): (t - t0) / 1e9 for e, i, t in
+        starts = {int(i): int(t) for e, i, t in
                   zip(ev.fields["event"], ev.fields["index"], ev.t_ns, strict=True)
                   if e == "cycle_start"}  # fmt: skip
-        ends = {int(i): (t - t0) / 1e9 for e, i, t in
+        ends = {int(i): int(t) for e, i, t in
                 zip(ev.fields["event"], ev.fields["index"], ev.t_ns, strict=True)
                 if e == "cycle_end"}  # fmt: skip
-        bounds = [(starts[k], ends[k]) for k in sorted(starts)]
-        points = track(img.fields["data"])
-        theta = gait_bounce(points, info["width"], info["height"], float(info["k"][0]))
+        cycles = np.array([(starts[i], ends[i]) for i in sorted(starts)], dtype=np.int64)
+        points = track_markers(img.fields["data"], search_px=SEARCH_PX, refresh=REFRESH)
+        roll, theta = roll_bounce(points, fx=float(k[0]), fy=float(k[4]), cx=float(k[2]),
+                                  cy=float(k[5]))  # fmt: skip
         mot = s["/motors"]
-        mt = (mot.t_ns - t0) / 1e9
-        inside = (mt >= bounds[0][0]) & (mt < bounds[-1][1])
+        inside = (mot.t_ns >= cycles[0, 0]) & (mot.t_ns < cycles[-1, 1])
         current = mot.fields["effort"][inside].sum(axis=1)
         energy = float(rec.params["voltage_v"]) * current.sum() / bounce5.MOTOR_HZ  # Eq. 7
         distance = float(rec.params["distance_cm"]) / 100.0
-    fft, raw = cycle_features(theta, t_s, bounds)
+    feats = cycle_features(theta, roll, t_ns, cycles, raw_points=N_RAW, fft_bins=N_FFT,
+                           lowpass_hz=CUTOFF_HZ, rate_hz=bounce5.CAMERA_HZ)  # fmt: skip
+    if not feats["valid"].all():
+        msg = f"{terrain}-{gait}-{run}: cycles of {feats['frames'].tolist()} frames, some invalid"
+        raise RuntimeError(msg)
+    fft, raw, bounds = feats["fft_all"], feats["raw"], cycles
     return {"terrain": terrain, "gait": gait, "run": f"{terrain}-{gait}-{run}", "fft": fft,
             "raw": raw, "energy": energy, "distance": distance, "cycles": len(bounds)}  # fmt: skip
 

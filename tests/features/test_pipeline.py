@@ -115,3 +115,17 @@ def test_bad_parameters_and_unknown_extractors(captures: Path, tmp_path: Path) -
     with pytest.raises(ConfigError, match="unknown parameter"):
         extract_features(captures, tmp_path, extractors=["accel-trial"],
                          params={"accel-trial": {"levels": 2}})  # fmt: skip
+
+
+def test_bounce_cycles_from_a_simulated_run(tmp_path: Path) -> None:
+    from terrainctl.synthetic.bounce5 import generate
+
+    rec = next(generate(0, "small"))
+    write_recording(rec, tmp_path / "ds")
+    ingest(tmp_path / "ds", tmp_path / "cap")
+    (summary,) = extract_features(tmp_path / "cap", tmp_path / "f", extractors=["bounce"])
+    cycles = rec.params["cycles"]
+    assert summary.samples == cycles and summary.features == 15 + 3
+    rows = pq.read_table(tmp_path / "f" / "bounce.parquet").to_pylist()
+    assert [r["sample_id"][-6:] for r in rows] == [f"c{k:05d}" for k in range(int(cycles))]
+    assert all(r["label"] == rec.label for r in rows)

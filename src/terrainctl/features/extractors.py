@@ -181,6 +181,48 @@ def run_cloud_patch(data: RecordingData, params: dict[str, Any]) -> FeatureBlock
     return keep("patch", names, segments, values, valid, dropped)
 
 
+BOUNCE_SPACES = ("fft_all", "fft_seg", "raw")
+
+
+def run_bounce(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``bounce`` (seed 001): track two features, roll and bounce (Eqs. 1-6), per gait cycle.
+
+    ``params["space"]`` picks the feature space (fft_all, fft_seg or raw); the gait-roll
+    columns are appended when ``params["roll"]``.
+    """
+    from terrainctl.features import bounce as bnc
+    from terrainctl.features.bounce_track import track_markers
+
+    sizes = {k: params[k] for k in ("raw_points", "fft_bins", "segments", "seg_bins")}
+    spaces = bnc.feature_names(**sizes)
+    names = spaces[params["space"]] + (spaces["roll"] if params["roll"] else [])
+    frames = data.frames.get("rgb")
+    if frames is None or data.events is None or not len(frames.t_ns):
+        return FeatureBlock.empty("cycle", names)
+    if data.intrinsics is None:
+        msg = "bounce needs the camera intrinsics (a CameraInfo topic) to turn pixels into angles"
+        raise ValueError(msg)
+    cycles = seg.cycles_from_events(data.events, span_end_ns=int(frames.t_ns[-1]))
+    if not len(cycles):
+        return FeatureBlock.empty("cycle", names)
+    video = np.stack([f[..., 0] if f.ndim == 3 else f for f in frames.data])
+    tracks = track_markers(video, search_px=params["search_px"])
+    k = data.intrinsics
+    roll, bounce = bnc.roll_bounce(tracks, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy)
+    steps = np.diff(frames.t_ns)
+    rate = 1e9 / float(np.median(steps)) if len(steps) else 30.0
+    out = bnc.cycle_features(bounce, roll, frames.t_ns, cycles, rate_hz=rate,
+                             lowpass_hz=params["lowpass_hz"], **sizes)  # fmt: skip
+    values = out[params["space"]]
+    if params["roll"]:
+        values = np.concatenate([values, out["roll"]], axis=1)
+    valid = np.asarray(out["valid"], dtype=bool)
+    dropped: Counter[str] = Counter()
+    if bad := int((~valid).sum()):
+        dropped["cycle_too_short_or_not_finite"] += bad
+    return keep("cycle", names, cycles, values, valid, dropped)
+
+
 AB_PAPER = (0.0616, 0.0303, 9.8217)  # seed 000: the AHRS bias a_b, m/s²
 ACCEL_NAMES = ["ax_mean", "ax_std", "ay_mean", "ay_std", "az_mean", "az_std"]
 
