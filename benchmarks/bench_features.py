@@ -19,6 +19,7 @@ import platform
 import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,12 @@ def frames(n: int, seed: int = 0) -> tuple[NDArray[np.float32], NDArray[np.float
 
 
 def quadtree_terrainctl(depth: NDArray[np.float32], conf: NDArray[np.float32], level: int) -> Any:
-    return quadtree_features(confidence_filter_frames(depth, conf)[0], level=level)
+    """As the depth-quadtree extractor runs: stacks of 32 frames, filter then quadtree."""
+    parts = []
+    for k in range(0, len(depth), 32):
+        filtered = confidence_filter_frames(depth[k : k + 32], conf[k : k + 32])[0]
+        parts.append(quadtree_features(filtered, level=level))
+    return np.concatenate(parts)
 
 
 def quadtree_loop(depth: NDArray[np.float32], conf: NDArray[np.float32], level: int) -> Any:
@@ -110,20 +116,27 @@ def main() -> int:
     depth, conf = frames(n_frames)
     print(f"\ndepth-quadtree, {n_frames} frames 320x240, Eq. 4 filter included (ms/frame, medians)")
     for level in (3, 5):
-        assert np.allclose(quadtree_terrainctl(depth[:3], conf[:3], level),
-                           quadtree_loop(depth[:3], conf[:3], level), rtol=1e-5, atol=1e-6)  # fmt: skip
+        same = np.allclose(
+            quadtree_terrainctl(depth[:3], conf[:3], level),
+            quadtree_loop(depth[:3], conf[:3], level),
+            rtol=1e-5,
+            atol=1e-6,
+        )
+        assert same, "terrainctl and the per-region loop disagree"
         ours: list[float] = []
         loop: list[float] = []
         for _ in range(repeat):  # alternate the contenders
-            ours.append(median_time(lambda: quadtree_terrainctl(depth, conf, level), 1)[0])
-            loop.append(median_time(lambda: quadtree_loop(depth[:50], conf[:50], level), 1)[0])
+            ours.append(median_time(partial(quadtree_terrainctl, depth, conf, level), 1)[0])
+            loop.append(median_time(partial(quadtree_loop, depth[:50], conf[:50], level), 1)[0])
         ms = statistics.median(ours) / n_frames * 1e3
         ms_loop = statistics.median(loop) / 50 * 1e3
         target = {3: 0.1, 5: 0.3}[level]
         print(f"  level {level}: terrainctl {ms:.3f} ms, per-region loop {ms_loop:.3f} ms "
               f"({ms_loop / ms:.1f}x), paper {PAPER_MS[level]} ms; target <= {target} ms: "
               f"{'met' if ms <= target else 'NOT met'}")  # fmt: skip
-        filt = median_time(lambda: confidence_filter_frames(depth, conf), repeat)[0]
+        filt = median_time(
+            lambda: [confidence_filter_frames(depth[k : k + 32], conf[k : k + 32])
+                     for k in range(0, len(depth), 32)], repeat)[0]  # fmt: skip
         filt = filt / n_frames * 1e3
         print(f"           of which the Eq. 4 filter alone: {filt:.3f} ms")
     n_win = 2000 if args.quick else 20000

@@ -48,22 +48,27 @@ def confidence_filter_frames(
         msg = f"depth {d.shape} and confidence {c.shape} must be equal (F, H, W) shapes"
         raise ValueError(msg)
     f, h, w = d.shape
-    weighted = np.zeros((f, h + 1, w), dtype=np.float32)
-    weights = np.zeros((f, h + 1, w), dtype=np.float32)
+    # one zero row after each frame: BORDER_CONSTANT then keeps frames apart
+    weighted = np.empty((f, h + 1, w), dtype=np.float32)
+    weights = np.empty((f, h + 1, w), dtype=np.float32)
+    weighted[:, h] = 0.0
+    weights[:, h] = 0.0
     bad = ~np.isfinite(d)
     if bad.any():  # NaN depth counts as confidence 0
         d = np.where(bad, np.float32(0), d)
         c = np.where(bad, np.float32(0), c)
     np.multiply(d, c, out=weighted[:, :h])
     weights[:, :h] = c
-    ones = np.ones(3, dtype=np.float32)
     border = cv2.BORDER_CONSTANT
-    num = cv2.sepFilter2D(weighted.reshape(-1, w), -1, ones, ones, borderType=border)
-    den = cv2.sepFilter2D(weights.reshape(-1, w), -1, ones, ones, borderType=border)
+    num = cv2.boxFilter(weighted.reshape(-1, w), -1, (3, 3), normalize=False, borderType=border)
+    den = cv2.boxFilter(weights.reshape(-1, w), -1, (3, 3), normalize=False, borderType=border)
     num = num.reshape(f, h + 1, w)[:, :h]
     den = den.reshape(f, h + 1, w)[:, :h]
     empty = den <= 0
-    out = np.divide(num, den, out=np.zeros((f, h, w), dtype=np.float32), where=~empty)
+    if empty.any():
+        den[empty] = 1.0
+        num[empty] = 0.0
+    out = num / den
     return out, empty.reshape(f, -1).sum(axis=1).astype(np.int64)
 
 

@@ -114,6 +114,9 @@ def run_tactile(data: RecordingData, params: dict[str, Any], *, which: str) -> F
     return keep(kind, names, segments, np.concatenate(parts, axis=1), valid, dropped)
 
 
+FRAME_CHUNK = 32
+
+
 def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
     """``depth-quadtree``: Eq. 4 filter (when confidence maps exist) then quadtree stats."""
     level = params["level"]
@@ -131,18 +134,18 @@ def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBl
         if missing := int((~valid).sum()):
             dropped["no_confidence_map"] += missing
     for shape in sorted({f.shape for f in frames.data}):  # topics of other sizes: each alone
-        idx = [i for i, f in enumerate(frames.data) if f.shape == shape and valid[i]]
-        if not idx:
-            continue
-        stack = np.stack([frames.data[i] for i in idx]).astype(np.float32)
-        if params["filter"]:
-            conf = np.stack([np.asarray(confidence[i]) for i in idx])
-            stack, empty = depth_features.confidence_filter_frames(stack, conf)
-            if total := int(empty.sum()):
-                dropped["pixels_without_confidence"] += total
-        else:
-            stack = np.nan_to_num(stack, nan=0.0)
-        values[idx] = depth_features.quadtree_features(stack, level=level)
+        same = [i for i, f in enumerate(frames.data) if f.shape == shape and valid[i]]
+        for start in range(0, len(same), FRAME_CHUNK):  # bounded memory, cache-sized stacks
+            idx = same[start : start + FRAME_CHUNK]
+            stack = np.stack([frames.data[i] for i in idx]).astype(np.float32)
+            if params["filter"]:
+                conf = np.stack([np.asarray(confidence[i]) for i in idx])
+                stack, empty = depth_features.confidence_filter_frames(stack, conf)
+                if total := int(empty.sum()):
+                    dropped["pixels_without_confidence"] += total
+            else:
+                stack = np.nan_to_num(stack, nan=0.0)
+            values[idx] = depth_features.quadtree_features(stack, level=level)
     segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
     return keep("frame", names, segments, values, valid, dropped)
 
