@@ -68,8 +68,9 @@ def confidence_filter_frames(
     if empty.any():
         den[empty] = 1.0
         num[empty] = 0.0
-    out = num / den
-    return out, empty.reshape(f, -1).sum(axis=1).astype(np.int64)
+    out: NDArray[np.float32] = (num / den).astype(np.float32, copy=False)
+    counts: NDArray[np.int64] = empty.reshape(f, -1).sum(axis=1).astype(np.int64)
+    return out, counts
 
 
 def region_count(level: int) -> int:
