@@ -18,6 +18,7 @@ SCALES = ("small", "paper")
 PRESETS: dict[str, str] = {
     "bounce5": "terrainctl.synthetic.bounce5:generate",
     "gait-grid": "terrainctl.synthetic.gait_grid:generate",
+    "hybrid5": "terrainctl.synthetic.hybrid5:generate",
 }
 
 
