@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
-PRESETS ?= gait-grid bounce5 hybrid5
+PRESETS ?= gait-grid bounce5 hybrid5 walas12
 BOUNCE_FEATURES ?= --extractor bounce
 
 .PHONY: demo test lint fixtures bench clean

@@ -34,3 +34,13 @@ def test_preset_is_deterministic_and_ingests_exactly(tmp_path: Path, preset: str
         written = by_file[row["source"]]
         assert {t["topic"]: t["count"] for t in row["topics"]} == written["topics"]
         assert row["label"] == written["label"] and row["split"] == written["split"]
+
+
+def test_walas12_paper_scale_counts_are_the_papers() -> None:
+    from terrainctl.synthetic.walas12 import PLANS
+
+    plan = PLANS["paper"]
+    assert plan.runs * plan.steps == 42  # steps per terrain (seed 000 §3)
+    assert (plan.runs - plan.test_runs) * plan.steps == 30 and plan.test_runs * plan.steps == 12
+    assert plan.sessions * plan.spots == 84  # patches per terrain
+    assert (plan.sessions - plan.test_sessions) * plan.spots == 60  # 60 train / 24 test

@@ -19,6 +19,7 @@ PRESETS: dict[str, str] = {
     "bounce5": "terrainctl.synthetic.bounce5:generate",
     "gait-grid": "terrainctl.synthetic.gait_grid:generate",
     "hybrid5": "terrainctl.synthetic.hybrid5:generate",
+    "walas12": "terrainctl.synthetic.walas12:generate",
 }
 
 
