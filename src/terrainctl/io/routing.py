@@ -8,6 +8,7 @@ topics become ``depth`` (16UC1 / 32FC1), ``confidence`` (a name containing
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -50,7 +51,7 @@ def _message_error(path: Path, raw: RawMessage, err: MessageError) -> MessageErr
     return MessageError(text)
 
 
-class Handler:
+class Handler(ABC):
     """Turns the raw messages of one channel into rows of one table."""
 
     def __init__(self, path: Path, decoder: Decoder, writer: TableWriter) -> None:
@@ -65,8 +66,9 @@ class Handler:
         if row is not None:
             self.writer.add(row)
 
+    @abstractmethod
     def convert(self, msg: Any, raw: RawMessage) -> dict[str, Any] | None:
-        raise NotImplementedError  # pragma: no cover - every subclass overrides
+        """The table row of one decoded message (None when the handler writes it itself)."""
 
     def finish(self) -> list[str]:
         """Flush what is buffered; return warnings."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import sqlite3
+from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -38,7 +39,7 @@ from terrainctl.io.mcap_chunks import (
 from terrainctl.io.records import Channel, ChunkMessages, RawMessage, normalize_msgtype
 
 
-class _Base:
+class _Base(ABC):
     """Shared context-manager plumbing; subclasses implement ``_items``."""
 
     format: Format
@@ -78,8 +79,9 @@ class _Base:
             else:
                 yield from item.expand()
 
-    def _items(self) -> Iterator[RawMessage | ChunkMessages]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _items(self) -> Iterator[RawMessage | ChunkMessages]:
+        """The container's messages, in file order (library errors may escape)."""
 
 
 def _describe(path: Path, err: BaseException) -> str:

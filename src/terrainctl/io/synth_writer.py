@@ -172,28 +172,28 @@ def write_recording(rec: SynthRecording, out: Path, fmt: str = "mcap") -> Path:
 def _write_ros2(rec: SynthRecording, path: Path, fmt: str) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    store, build = typestore(False), _Builder(False)
     plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns = [writer.add_connection(s.topic, MSGTYPES[s.kind], typestore=store)
-                 for s in rec.streams]  # fmt: skip
-        for k, i in _time_order(rec.streams):
-            stream = rec.streams[k]
-            data = store.serialize_cdr(build.build(stream, i), MSGTYPES[stream.kind])
-            writer.write(conns[k], int(stream.t_ns[i]), data)
+        _write_messages(rec, writer, ros1=False)
 
 
 def _write_ros1(rec: SynthRecording, path: Path) -> None:
     from rosbags.rosbag1 import Writer
 
-    store, build = typestore(True), _Builder(True)
     with Writer(path) as writer:
-        conns = [writer.add_connection(s.topic, MSGTYPES[s.kind], typestore=store)
-                 for s in rec.streams]  # fmt: skip
-        for k, i in _time_order(rec.streams):
-            stream = rec.streams[k]
-            data = store.serialize_ros1(build.build(stream, i), MSGTYPES[stream.kind])
-            writer.write(conns[k], int(stream.t_ns[i]), data)
+        _write_messages(rec, writer, ros1=True)
+
+
+def _write_messages(rec: SynthRecording, writer: Any, *, ros1: bool) -> None:
+    """All messages of ``rec`` in time order through an open rosbags writer."""
+    store, build = typestore(ros1), _Builder(ros1)
+    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+    conns = [writer.add_connection(s.topic, MSGTYPES[s.kind], typestore=store)
+             for s in rec.streams]  # fmt: skip
+    for k, i in _time_order(rec.streams):
+        stream = rec.streams[k]
+        data = serialize(build.build(stream, i), MSGTYPES[stream.kind])
+        writer.write(conns[k], int(stream.t_ns[i]), data)
 
 
 def _toml_value(value: Any) -> str:
