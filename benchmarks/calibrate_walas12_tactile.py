@@ -41,6 +41,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
+from terrainctl.features.tactile import tactile_fft, tactile_stats
 from terrainctl.synthetic.terrains12 import ABBREV, TERRAINS
 from terrainctl.synthetic.walas12_tactile import tactile_run
 
@@ -63,20 +64,13 @@ def run_steps(terrain: str, run: int, n_steps: int, seed: int) -> NDArray[np.flo
 
 
 def stat_features(steps: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Eq. 2: per channel var, skew, kurt (Fisher), μ5 (population) → (S, 24)."""
-    d = steps - steps.mean(axis=1, keepdims=True)
-    m2 = (d**2).mean(axis=1)
-    sd = np.sqrt(np.maximum(m2, 1e-300))
-    skew = (d**3).mean(axis=1) / sd**3
-    kurt = (d**4).mean(axis=1) / sd**4 - 3.0
-    m5 = (d**5).mean(axis=1)
-    return np.stack([m2, skew, kurt, m5], axis=-1).reshape(len(steps), -1)
+    """Eq. 2 with the product extractor (tactile-stats): (S, 400, 6) → (S, 24)."""
+    return tactile_stats(np.swapaxes(steps, 1, 2))[0]
 
 
 def fft_features(steps: NDArray[np.float64]) -> NDArray[np.float64]:
-    """|FFT| bins 1..24 per channel (DC dropped) → (S, 144)."""
-    spec = np.abs(np.fft.rfft(steps, axis=1))[:, 1 : N_BINS + 1, :]
-    return np.swapaxes(spec, 1, 2).reshape(len(steps), -1)
+    """|FFT| bins 1..24 per channel with the product extractor (tactile-fft) → (S, 144)."""
+    return tactile_fft(np.swapaxes(steps, 1, 2), bins=N_BINS)
 
 
 def dataset(runs: int, n_steps: int, seed: int) -> dict[str, Any]:
