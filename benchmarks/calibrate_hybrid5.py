@@ -51,6 +51,7 @@ from sklearn.metrics import confusion_matrix
 from sklearn.preprocessing import MinMaxScaler
 from sklearn.svm import SVC, LinearSVC
 
+from terrainctl.features.depth import confidence_filter_frames, quadtree_features
 from terrainctl.synthetic.hybrid5 import CLASSES, ScanSpec, plan, scan
 
 LEVELS = (2, 3, 4, 5)
@@ -62,42 +63,14 @@ PAPER = {  # seed 002 Table 2, per-frame test accuracy (%)
 }
 
 
-def eq4(depth: NDArray[np.uint16], conf: NDArray[np.uint16]) -> NDArray[np.float64]:
-    """Seed 002 Eq. 4 on (n, H, W) frames: the confidence-weighted 3×3 mean of the depth."""
-    d, c = depth.astype(np.float64), conf.astype(np.float64)
-    num, den = np.zeros_like(d), np.zeros_like(d)
-    dc = np.pad(d * c, ((0, 0), (1, 1), (1, 1)))
-    cc = np.pad(c, ((0, 0), (1, 1), (1, 1)))
-    h, w = d.shape[1:]
-    for di in range(3):
-        for dj in range(3):
-            num += dc[:, di : di + h, dj : dj + w]
-            den += cc[:, di : di + h, dj : dj + w]
-    out: NDArray[np.float64] = np.where(den > 0, num / np.maximum(den, 1e-12), 0.0)
-    return out
+def eq4(depth: NDArray[np.uint16], conf: NDArray[np.uint16]) -> NDArray[np.float32]:
+    """Seed 002 Eq. 4 on (n, H, W) frames, with the product extractor's filter."""
+    return confidence_filter_frames(depth.astype(np.float32), conf)[0]
 
 
 def quadtree(img: NDArray[Any], level: int) -> NDArray[np.float32]:
-    """(n, H, W) → (n, 4·Σ 4^(l-1)) min, max, mean, std of every region of levels 1..level."""
-    n, h, w = img.shape
-    g = 2 ** (level - 1)
-    b = img.astype(np.float64).reshape(n, g, h // g, g, w // g)
-    stats = [b.min(axis=(2, 4)), b.max(axis=(2, 4)), b.sum(axis=(2, 4)), (b * b).sum(axis=(2, 4))]
-    count = (h // g) * (w // g)
-    per_level = []
-    while True:
-        mn, mx, s, ss = stats
-        mean = s / count
-        std = np.sqrt(np.maximum(ss / count - mean**2, 0.0))
-        per_level.append(np.stack([mn, mx, mean, std], axis=-1).reshape(n, -1))
-        if mn.shape[1] == 1:
-            break
-        k = mn.shape[1] // 2
-        blocks = [a.reshape(n, k, 2, k, 2) for a in stats]
-        stats = [blocks[0].min(axis=(2, 4)), blocks[1].max(axis=(2, 4)),
-                 blocks[2].sum(axis=(2, 4)), blocks[3].sum(axis=(2, 4))]  # fmt: skip
-        count *= 4
-    return np.concatenate(per_level[::-1], axis=1).astype(np.float32)
+    """(n, H, W) → min, max, mean, std of every region of levels 1..level (product code)."""
+    return quadtree_features(img, level=level).astype(np.float32)
 
 
 def features(
