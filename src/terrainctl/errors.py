@@ -34,6 +34,12 @@ class MessageError(ReaderError):
     """One message is malformed (e.g. an Image whose data length is not height x step)."""
 
 
+class FeatureError(TerrainctlError):
+    """An extractor failed on a recording (the message names both)."""
+
+    exit_code = 3
+
+
 class OutputError(TerrainctlError):
     """An output directory or file cannot be written."""
 
@@ -43,6 +49,7 @@ class OutputError(TerrainctlError):
 __all__ = [
     "ConfigError",
     "DatasetError",
+    "FeatureError",
     "MessageError",
     "OutputError",
     "ReaderError",

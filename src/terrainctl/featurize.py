@@ -22,7 +22,7 @@ import numpy as np
 import pyarrow as pa
 
 from terrainctl import __version__
-from terrainctl.errors import ConfigError, TerrainctlError
+from terrainctl.errors import ConfigError, FeatureError
 from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
 from terrainctl.io.capture_reader import read_recording, read_recordings
@@ -32,12 +32,6 @@ from terrainctl.io.tables import write_table_atomic
 # the extractor run by default when a recording has this capture modality
 AUTO = {"ft": "tactile-stats+fft", "depth": "depth-quadtree", "cloud": "cloud-patch",
         "rgb": "vision-hsv"}  # fmt: skip
-
-
-class FeatureError(TerrainctlError):
-    """An extractor failed on a recording (the message names both)."""
-
-    exit_code = 3
 
 
 @dataclass

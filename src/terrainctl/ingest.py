@@ -136,17 +136,12 @@ def _record(
     topics = message_counts(result) if result else []
     start = result.t_start_ns if result else None
     end = result.t_end_ns if result else None
-    return {
+    return _spec_columns(spec, rid) | {
         "recording_id": rid,
-        "source": spec.source,
         "sha256": sha,
         "format": fmt,
-        "label": spec.label,
-        "split": spec.split,
-        "group": spec.group or rid,
         "start_s": spec.start_s,
         "end_s": spec.end_s,
-        "params": json.dumps(spec.params, sort_keys=True),
         "topics": topics,
         "tables": sorted(result.tables.items()) if result else [],
         "n_messages": sum(t["count"] for t in topics),

@@ -9,7 +9,6 @@ topics become ``depth`` (16UC1 / 32FC1), ``confidence`` (a name containing
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -39,7 +38,6 @@ TOPIC_MODALITIES = (
     "ft", "imu", "joints", "depth", "confidence", "cloud", "rgb", "camera_info", "gait",
 )  # fmt: skip
 
-WriterFactory = Callable[[str], TableWriter]
 BULK_BATCH = 8192
 
 

@@ -1,9 +1,10 @@
 """Canonical capture tables: their Arrow schemas, a streaming atomic writer, array access.
 
 One Parquet file per (modality, recording): ``CAPTURES/<modality>/<recording_id>.parquet``;
-the files of one modality read together as one table (``pyarrow.dataset`` or
-:func:`read_modality`). Row groups are flushed as messages arrive, so memory stays bounded
-whatever the log size; a file appears under its final name only when complete.
+the files of one modality read together as one table with
+``pyarrow.dataset.dataset("CAPTURES/<modality>")``. Row groups are flushed as messages
+arrive, so memory stays bounded whatever the log size; a file appears under its final name
+only when complete.
 """
 
 from __future__ import annotations
@@ -285,11 +286,3 @@ def write_table_atomic(table: pa.Table, final: Path) -> None:
         tmp.unlink(missing_ok=True)
         msg = f"{final}: cannot be written ({err.strerror})"
         raise OutputError(msg) from None
-
-
-def read_modality(captures: Path, modality: str) -> pa.Table:
-    """Every recording's rows of one modality as one table (empty if none)."""
-    files = sorted((captures / modality).glob("*.parquet"))
-    if not files:
-        return modality_schema(modality).empty_table()
-    return pa.concat_tables([pq.read_table(f) for f in files])
