@@ -40,6 +40,18 @@ class FeatureError(TerrainctlError):
     exit_code = 3
 
 
+class ModelError(TerrainctlError):
+    """A model file is unreadable, untrusted, or does not match the features given to it."""
+
+    exit_code = 3
+
+
+class QualityGateError(TerrainctlError):
+    """An ``evaluate`` threshold or baseline comparison failed (what a user's CI checks)."""
+
+    exit_code = 5
+
+
 class OutputError(TerrainctlError):
     """An output directory or file cannot be written."""
 
@@ -51,7 +63,9 @@ __all__ = [
     "DatasetError",
     "FeatureError",
     "MessageError",
+    "ModelError",
     "OutputError",
+    "QualityGateError",
     "ReaderError",
     "TerrainctlError",
 ]

@@ -9,7 +9,6 @@ come out in recording order whatever the number of jobs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import tomllib
 from collections import Counter
@@ -26,7 +25,8 @@ from terrainctl.errors import ConfigError, FeatureError
 from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
 from terrainctl.io.capture_reader import read_recording, read_recordings
-from terrainctl.io.dataset import validate
+from terrainctl.io.dataset import content_sha256, validate
+from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
 from terrainctl.io.tables import write_table_atomic
 
 # the extractor run by default when a recording has this capture modality
@@ -115,9 +115,21 @@ def _table(blocks: list[FeatureBlock], rows: list[dict[str, Any]], names: list[s
     return pa.table(columns)
 
 
-def names_hash(names: list[str]) -> str:
-    """sha256 of the feature names in order (a model card checks it)."""
-    return hashlib.sha256("\n".join(names).encode()).hexdigest()
+def _cached(path: Path, meta: dict[str, str]) -> ExtractorSummary | None:
+    """The summary of ``path`` when its metadata matches ``meta``, else ``None``."""
+    import pyarrow.parquet as pq
+
+    try:
+        schema = pq.read_schema(path)
+    except (OSError, pa.ArrowException):
+        return None
+    stored = {k.decode(): v.decode() for k, v in (schema.metadata or {}).items()}
+    if any(stored.get(k) != v for k, v in meta.items()):
+        return None
+    rows = pq.read_metadata(path).num_rows
+    names = [n for n in schema.names if n not in KEY_COLUMNS]
+    recordings = pq.read_table(path, columns=["recording_id"]).column(0).unique()
+    return ExtractorSummary(meta["terrainctl.extractor"], path, len(recordings), rows, len(names))
 
 
 def ensure_captures(source: Path, out: Path) -> Path:
@@ -142,11 +154,17 @@ def extract_features(
     params: dict[str, dict[str, Any]] | None = None,
     jobs: int = 1,
     on_extractor: Callable[[str, int], None] | None = None,
+    reuse: bool = False,
 ) -> list[ExtractorSummary]:
-    """Run the chosen extractors over every ingested recording of ``captures``."""
+    """Run the chosen extractors over every ingested recording of ``captures``.
+
+    With ``reuse``, a table already in ``out`` made by the same extractor version and
+    parameters from the same ``recordings.parquet`` (by hash) is kept as it is.
+    """
     from joblib import Parallel, delayed
 
     rows = [r for r in read_recordings(captures) if r["error"] is None]
+    inputs = content_sha256(captures / "recordings.parquet")
     chosen = _choose(extractors, rows)
     summaries = []
     for name in chosen:
@@ -154,6 +172,16 @@ def extract_features(
             extractor, merged = resolve(name, (params or {}).get(name))
         except KeyError as err:
             raise ConfigError(str(err.args[0])) from None
+        path = out / f"{name}.parquet"
+        meta = {
+            "terrainctl.extractor": name,
+            "terrainctl.extractor_version": extractor.version,
+            "terrainctl.params": json.dumps(merged, sort_keys=True),
+            "terrainctl.inputs_sha256": inputs,
+        }
+        if reuse and (cached := _cached(path, meta)) is not None:
+            summaries.append(cached)
+            continue
         if on_extractor is not None:
             on_extractor(name, len(rows))
         blocks: list[FeatureBlock] = Parallel(n_jobs=jobs)(
@@ -162,14 +190,8 @@ def extract_features(
         names = blocks[0].names if blocks else []
         used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
         table = _table([b for b, _ in used], [r for _, r in used], names)
-        meta = {
-            "terrainctl.extractor": name,
-            "terrainctl.extractor_version": extractor.version,
-            "terrainctl.params": json.dumps(merged, sort_keys=True),
-            "terrainctl.feature_names_sha256": names_hash(names),
-            "terrainctl.version": __version__,
-        }
-        path = out / f"{name}.parquet"
+        meta["terrainctl.feature_names_sha256"] = names_sha256(names)
+        meta["terrainctl.version"] = __version__
         write_table_atomic(table.replace_schema_metadata(meta), path)
         summary = ExtractorSummary(name, path, len(used), table.num_rows, len(names))
         for block in blocks:

@@ -11,8 +11,9 @@ import pytest
 
 from terrainctl.errors import ConfigError
 from terrainctl.features.tactile import tactile_fft, tactile_stats
-from terrainctl.featurize import extract_features, load_params, names_hash
+from terrainctl.featurize import extract_features, load_params
 from terrainctl.ingest import ingest
+from terrainctl.io.feature_tables import names_sha256
 from terrainctl.io.synth_writer import write_manifest, write_recording
 from terrainctl.synthetic.streams import Stream, SynthRecording, stamps
 
@@ -73,7 +74,7 @@ def test_tactile_steps_from_events_match_direct_computation(captures: Path, tmp_
     meta = table.schema.metadata
     assert meta[b"terrainctl.extractor"] == b"tactile-stats+fft"
     assert json.loads(meta[b"terrainctl.params"])["samples"] == 400
-    assert meta[b"terrainctl.feature_names_sha256"].decode() == names_hash(table.column_names[7:])
+    assert meta[b"terrainctl.feature_names_sha256"].decode() == names_sha256(table.column_names[7:])
 
 
 def test_windows_share_ids_across_modalities(captures: Path, tmp_path: Path) -> None:

@@ -1,8 +1,9 @@
 """The ``terrainctl`` command line: parse options, call one library function, print.
 
 Exit codes: 0 success; 1 some recordings failed (``--keep-going``); 2 bad usage,
-configuration or dataset; 3 an unreadable, corrupt or under-delivering log; 4 an output
-that cannot be written.
+configuration or dataset; 3 an unreadable, corrupt or under-delivering log, or a model
+file that is unreadable, untrusted or does not match its features; 4 an output that
+cannot be written; 5 an ``evaluate`` quality gate failed.
 """
 
 from __future__ import annotations
@@ -270,6 +271,12 @@ def features(
         dropped = ", ".join(f"{k}: {v}" for k, v in sorted(s.dropped.items())) or "-"
         table.add_row(s.name, str(s.recordings), str(s.samples), str(s.features), dropped)
     out.print(table)
+
+
+# the commands of cli/learn.py register themselves on `app` (they import it from here)
+from terrainctl.cli import learn as _learn  # noqa: E402
+
+__all__ = ["_learn", "app", "main"]
 
 
 def main() -> None:

@@ -1,0 +1,423 @@
+"""``train``, ``evaluate`` and ``fuse``: parse, call one library function, print."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from terrainctl.cli import app, err, out
+from terrainctl.errors import ConfigError, QualityGateError
+
+
+def _value(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
+
+
+def parse_grid(values: list[str] | None) -> dict[str, list[Any]] | None:
+    """``["C=1,10", "gamma=0.1"]`` → ``{"C": [1, 10], "gamma": [0.1]}``; ``["none"]`` → ``{}``."""
+    if not values:
+        return None
+    if values == ["none"]:
+        return {}
+    grid: dict[str, list[Any]] = {}
+    for item in values:
+        key, sep, rest = item.partition("=")
+        if not sep or not key.strip() or not rest.strip():
+            msg = f"--grid {item!r}: expected NAME=V1,V2,... (or --grid none for no search)"
+            raise ConfigError(msg)
+        grid[key.strip()] = [_value(v.strip()) for v in rest.split(",") if v.strip()]
+    return grid
+
+
+def _json_out(doc: Any) -> None:
+    sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+
+@app.command()
+def train(
+    sources: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Feature table(s) (joined on sample_id), a features folder, "
+            "captures or a raw dataset."
+        ),
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.skops).")],
+    model: Annotated[str, typer.Option("--model", help="Model name (see README).")] = "svm-rbf",
+    extractor: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--extractor", help="Table of a features folder / extractor to run on a dataset."
+        ),
+    ] = None,
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid", help="NAME=V1,V2 overriding the default grid (repeatable); none: no search."
+        ),
+    ] = None,
+    cv: Annotated[
+        str,
+        typer.Option(
+            "--cv", help="grouped (by run/recording), stratified (window level) or split."
+        ),
+    ] = "grouped",
+    folds: Annotated[int, typer.Option("--folds", help="Cross-validation folds.")] = 5,
+    scaler: Annotated[
+        str, typer.Option("--scaler", help="minmax ([0, 1]) or standard.")
+    ] = "minmax",
+    seed: Annotated[
+        int, typer.Option("--seed", help="Random seed (same seed → same model bytes).")
+    ] = 0,
+    leakage_audit: Annotated[
+        bool,
+        typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
+    ] = False,
+    jobs: Annotated[int, typer.Option("--jobs", help="Folds fitted in parallel.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the model card as JSON.")] = False,
+) -> None:
+    """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
+
+    The final model is fit on the train split (when the table has one), cross-validated
+    with folds grouped by run so that windows of one run never sit on both sides.
+    """
+    from terrainctl.training import train as run_train
+
+    if folds < 2:
+        msg = f"--folds {folds}: cross-validation needs at least 2 folds"
+        raise ConfigError(msg)
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+        task = bars.add_task(f"{model} grid", total=None)
+        summary = run_train(
+            sources,
+            output,
+            model=model,
+            extractors=extractor,
+            scaler=scaler,
+            cv=cv,
+            folds=folds,
+            seed=seed,
+            grid=parse_grid(grid),
+            leakage_audit=leakage_audit,
+            jobs=jobs,
+            on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
+        )
+    card = summary.card
+    if as_json:
+        _json_out(card)
+        return
+    table = Table(
+        title=f"train {card['model']} → {summary.model}", title_justify="left", show_header=False
+    )
+    table.add_column("what")
+    table.add_column("value", overflow="fold")
+    training = card["training"]
+    table.add_row(
+        "samples",
+        f"{training['n_samples']} ({training['fit_on']}), "
+        f"{len(card['classes'])} classes, {training['n_groups']} groups",
+    )
+    table.add_row(
+        "features",
+        f"{len(card['features']['names'])} from "
+        + " + ".join(t["extractor"] for t in card["features"]["tables"]),
+    )
+    table.add_row(
+        "grid",
+        f"{len(card['grid']['results'])} candidates; chosen "
+        + (json.dumps(card["params"]) if card["params"] else "defaults"),
+    )
+    cvs = card["cv"]
+    table.add_row(
+        f"CV {cvs['protocol']} ({cvs['n_folds']} folds)",
+        f"accuracy {cvs['mean']:.4f} ± {cvs['std']:.4f}",
+    )
+    if card["leakage_audit"]:
+        a = card["leakage_audit"]
+        table.add_row(
+            "leakage audit",
+            f"stratified {a['stratified']:.4f} − grouped "
+            f"{a['grouped']:.4f} = {a['optimism']:+.4f} optimism",
+        )
+    if card["test"]:
+        t = card["test"]
+        table.add_row(
+            f"test split ({t['n_samples']})",
+            f"accuracy {t['accuracy']:.4f}, macro "
+            f"precision {t['macro_precision']:.4f}, recall {t['macro_recall']:.4f}",
+        )
+    table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
+    table.add_row("card", str(summary.card_path))
+    out.print(table)
+
+
+def confusion_table(report: dict[str, Any]) -> Table:
+    """The confusion matrix with class names, true classes down, predictions across."""
+    classes = report["classes"]
+    short = [c[:6] for c in classes]
+    table = Table(title="confusion (rows true, columns predicted)", title_justify="left")
+    table.add_column("true \\ predicted")
+    for name in short:
+        table.add_column(name, justify="right")
+    table.add_column("recall", justify="right")
+    for i, row in enumerate(report["confusion"]):
+        recall = report["per_class"][classes[i]]["recall"]
+        cells = [
+            f"[bold]{v}[/bold]" if j == i else (str(v) if v else "·") for j, v in enumerate(row)
+        ]
+        table.add_row(classes[i], *cells, f"{recall:.3f}")
+    precision = [f"{report['per_class'][c]['precision']:.2f}" for c in classes]
+    table.add_row("precision", *precision, "", style="dim")
+    return table
+
+
+@app.command()
+def evaluate(
+    sources: Annotated[
+        list[Path],
+        typer.Argument(help="MODEL.skops FEATURES... (or a folder / dataset), or PROBS.parquet."),
+    ],
+    split: Annotated[
+        str,
+        typer.Option(
+            "--split", help="Split to score: a split name, all, or auto (test if present)."
+        ),
+    ] = "auto",
+    min_accuracy: Annotated[
+        float | None, typer.Option("--min-accuracy", help="Fail below this accuracy.")
+    ] = None,
+    min_precision: Annotated[
+        float | None, typer.Option("--min-precision", help="Fail below this macro precision.")
+    ] = None,
+    min_recall: Annotated[
+        float | None, typer.Option("--min-recall", help="Fail below this macro recall.")
+    ] = None,
+    baseline: Annotated[
+        Path | None,
+        typer.Option("--baseline", help="Earlier `evaluate --json` report to compare with."),
+    ] = None,
+    max_drop: Annotated[
+        float,
+        typer.Option("--max-drop", help="Largest allowed drop of any macro score vs --baseline."),
+    ] = 0.0,
+    probs_out: Annotated[
+        Path | None, typer.Option("--probs-out", help="Write the probability table (for fuse).")
+    ] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Confusion-matrix heatmap PNG.")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the report as JSON (schema report).")
+    ] = False,
+) -> None:
+    """Confusion matrix, precision / recall / F1 and quality gates; exit 5 when a gate fails.
+
+    The gate line says which threshold failed and by how much: this is what CI calls.
+    """
+    from terrainctl.evaluation import evaluate as run_evaluate
+
+    result = run_evaluate(
+        sources,
+        split=split,
+        baseline=baseline,
+        max_drop=max_drop,
+        probs_out=probs_out,
+        plot=plot,
+        minimums={
+            "accuracy": min_accuracy,
+            "macro_precision": min_precision,
+            "macro_recall": min_recall,
+        },
+    )
+    report = result.report
+    if as_json:
+        _json_out(report)
+    else:
+        out.print(confusion_table(report))
+        out.print(
+            f"{report['source']} · split {report['split']} · {report['n_samples']} samples: "
+            f"accuracy {report['accuracy']:.4f}, macro precision {report['macro_precision']:.4f}, "
+            f"recall {report['macro_recall']:.4f}, F1 {report['macro_f1']:.4f}, "
+            f"ECE {report['ece']:.4f}",
+            highlight=False,
+        )
+        if report["absent"]:
+            out.print(
+                f"no test samples of: {', '.join(report['absent'])} (left out of macro averages)"
+            )
+        if report["pairing"] == "by-label":
+            out.print("[yellow]paired by label: for reproducing tables only[/yellow]")
+    if result.failures:
+        raise QualityGateError("; ".join(result.failures))
+
+
+@app.command()
+def fuse(
+    probs: Annotated[list[Path], typer.Argument(help="Probability tables, one per classifier.")],
+    rule: Annotated[
+        str,
+        typer.Option("--rule", help="min, max, median, product (log space), sum, mean, or all."),
+    ] = "product",
+    align: Annotated[
+        str,
+        typer.Option(
+            "--align", help="key (sample_id), nearest (time, same recording) or by-label."
+        ),
+    ] = "key",
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            "--tolerance", help="Seconds allowed between paired samples (--align nearest)."
+        ),
+    ] = 0.0,
+    split: Annotated[
+        str, typer.Option("--split", help="Split to fuse: a name, all, or auto.")
+    ] = "auto",
+    subsets: Annotated[
+        bool, typer.Option("--subsets", help="Score every modality subset.")
+    ] = False,
+    stage: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--stage", help="Acquisition stage: A,B then +C adds C (repeatable; seed 000 §4.3)."
+        ),
+    ] = None,
+    calibrate: Annotated[
+        str | None, typer.Option("--calibrate", help="sigmoid or isotonic, cross-fitted by group.")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed for calibration folds.")] = 0,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Fused probability table to write.")
+    ] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Bar chart of the rules (PNG).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Combine classifiers' probabilities by Kittler's rules (seed 000 Eqs. 5–8, Tables 2–4)."""
+    from dataclasses import asdict
+
+    from terrainctl.fusing import fuse as run_fuse
+
+    result = run_fuse(
+        probs,
+        rule=rule,
+        align=align,
+        tolerance_s=tolerance,
+        split=split,
+        subsets=subsets,
+        stages=stage,
+        calibrate=calibrate,
+        seed=seed,
+        output=output,
+    )
+    if plot is not None:
+        from terrainctl.io.plots import bars_png
+
+        bars_png(
+            result.rules, plot, f"fusion of {' + '.join(result.names)} ({result.n_samples} samples)"
+        )
+    if as_json:
+        _json_out(asdict(result))
+        return
+    for flag in result.flags:
+        out.print(f"[yellow]{flag}[/yellow]")
+    unpaired = ", ".join(f"{n}: {k}" for n, k in result.unpaired.items() if k)
+    out.print(
+        f"{' + '.join(result.names)} · split {result.split} · {result.n_samples} paired samples"
+        + (f" (unpaired: {unpaired})" if unpaired else ""),
+        highlight=False,
+    )
+    if result.calibration:
+        cal = Table(title=f"calibration ({calibrate}, cross-fitted by group)", title_justify="left")
+        for column in ("modality", "ECE before", "ECE after"):
+            cal.add_column(column, justify="left" if column == "modality" else "right")
+        for name, e in result.calibration.items():
+            cal.add_row(name, f"{e['before']:.4f}", f"{e['after']:.4f}")
+        out.print(cal)
+    out.print(_rules_table(result.rules, "rules"))
+    if result.subsets:
+        out.print(_subsets_table(result.subsets))
+    if result.stages:
+        table = Table(title="acquisition stages", title_justify="left")
+        for column in (
+            "stage",
+            "modalities",
+            "best rule",
+            "accuracy",
+            "macro precision",
+            "macro recall",
+        ):
+            table.add_column(
+                column, justify="right" if column.startswith(("acc", "macro")) else "left"
+            )
+        for i, s in enumerate(result.stages, 1):
+            table.add_row(
+                str(i),
+                " + ".join(s["modalities"]),
+                s["best"],
+                f"{s['accuracy']:.4f}",
+                f"{s['macro_precision']:.4f}",
+                f"{s['macro_recall']:.4f}",
+            )
+        out.print(table)
+    if result.written:
+        out.print(f"wrote {result.written['path']} ({result.written['rule']} rule)")
+
+
+def _rules_table(rules: dict[str, dict[str, float]], title: str) -> Table:
+    table = Table(title=title, title_justify="left")
+    table.add_column("")
+    best = max(rules, key=lambda r: rules[r]["accuracy"])
+    for name in rules:
+        table.add_column(
+            f"[bold]{name}[/bold]" if name == best and len(rules) > 1 else name, justify="right"
+        )
+    for metric in ("accuracy", "macro_precision", "macro_recall"):
+        table.add_row(metric.replace("_", " "), *(f"{rules[r][metric]:.4f}" for r in rules))
+    return table
+
+
+def _subsets_table(subsets: list[dict[str, Any]]) -> Table:
+    table = Table(
+        title="modality subsets (accuracy per rule; best rule's precision / recall)",
+        title_justify="left",
+    )
+    rules = next((list(s["rules"]) for s in subsets if s["best"] != "single"), [])
+    table.add_column("modalities")
+    for rule in rules:
+        table.add_column(rule, justify="right")
+    for column in ("best", "precision", "recall"):
+        table.add_column(column, justify="right")
+    for s in subsets:
+        if s["best"] == "single":
+            only = s["rules"]["single"]
+            cells = [f"{only['accuracy']:.4f}"] + [""] * (len(rules) - 1)
+        else:
+            cells = [f"{s['rules'][r]['accuracy']:.4f}" for r in rules]
+        best = s["rules"][s["best"]]
+        table.add_row(
+            " + ".join(s["modalities"]),
+            *cells,
+            s["best"],
+            f"{best['macro_precision']:.4f}",
+            f"{best['macro_recall']:.4f}",
+        )
+    return table

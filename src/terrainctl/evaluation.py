@@ -1,0 +1,201 @@
+"""``terrainctl evaluate``: a model on feature tables, or a probability table, scored.
+
+The report (schema ``report``) holds the confusion matrix, per-class and macro
+precision / recall / F1, accuracy and the expected calibration error; quality gates
+(``--min-*``) and a baseline comparison turn it into a pass / fail for CI.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from terrainctl import __version__
+from terrainctl.calibration import expected_calibration_error
+from terrainctl.errors import ConfigError, DatasetError, ModelError
+from terrainctl.io.dataset import validate
+from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
+from terrainctl.io.model_store import load_model
+from terrainctl.io.probs import ProbTable, read_probs, write_probs
+from terrainctl.metrics import GATED, check_gates, compare_baseline, score
+
+
+@dataclass
+class Evaluation:
+    """The report, the probabilities scored, and the lines of every failed gate."""
+
+    report: dict[str, Any]
+    probs: ProbTable
+    failures: list[str]
+
+
+def _check_card(card: dict[str, Any], table: FeatureTable, model: Path) -> None:
+    """Refuse features that differ from the model card's, naming what differs."""
+    expected = card["features"]["tables"]
+    if [t["extractor"] for t in expected] != [s.extractor for s in table.sources]:
+        want = " + ".join(t["extractor"] for t in expected)
+        msg = f"{model}: trained on {want}, given {table.name}; pass the same feature tables"
+        raise ModelError(msg)
+    for want, got in zip(expected, table.sources, strict=True):
+        diffs = []
+        if want["extractor_version"] != got.extractor_version:
+            diffs.append(f"extractor version {got.extractor_version} ≠ {want['extractor_version']}")
+        for key in sorted(set(want["params"]) | set(got.params)):
+            if want["params"].get(key) != got.params.get(key):
+                diffs.append(f"params.{key} {got.params.get(key)!r} ≠ {want['params'].get(key)!r}")
+        if want["feature_names_sha256"] != got.feature_names_sha256:
+            diffs.append(
+                f"feature names (sha256 {got.feature_names_sha256[:12]}… ≠ "
+                f"{want['feature_names_sha256'][:12]}…)"
+            )
+        if diffs:
+            msg = (
+                f"{got.path} differs from the model card of {model}: {'; '.join(diffs)}; "
+                "recompute the features with the card's parameters"
+            )
+            raise ModelError(msg)
+    if table.names != card["features"]["names"]:
+        msg = f"{model}: feature names differ from the card's; recompute the features"
+        raise ModelError(msg)
+
+
+def predict_probs(model_path: Path, sources: list[Path]) -> ProbTable:
+    """Probabilities of a model on feature tables (or a features folder / dataset)."""
+    from terrainctl.training import load_sources
+
+    model, card = load_model(model_path)
+    extractors = [t["extractor"] for t in card["features"]["tables"]]
+    params = {t["extractor"]: t["params"] for t in card["features"]["tables"]}
+    table = load_sources(
+        sources, extractors=extractors, params=params, cache=model_path.parent / ".terrainctl-cache"
+    )
+    _check_card(card, table, model_path)
+    if (problem := find_nan(table)) is not None:
+        msg = f"{problem}; drop those samples or fix the extractor's input"
+        raise DatasetError(msg)
+    proba = np.asarray(model.predict_proba(table.X), dtype=np.float64)
+    classes = [str(c) for c in model.classes_]
+    if classes != card["classes"]:
+        msg = (
+            f"{model_path}: the model's classes differ from its card's; they do not belong together"
+        )
+        raise ModelError(msg)
+    keys = {k: table.keys[k] for k in KEY_COLUMNS}
+    provenance = {"model": str(model_path), "model_name": card["model"]}
+    return ProbTable(proba, classes, keys, table.name, provenance, str(model_path))
+
+
+def select_split(probs: ProbTable, split: str) -> tuple[ProbTable, str]:
+    splits = probs.keys.get("split")
+    if split == "auto":
+        split = "test" if splits is not None and (splits == "test").any() else "all"
+    if split == "all":
+        return probs, split
+    if splits is None or not (splits == split).any():
+        present = sorted({str(s) for s in splits}) if splits is not None else []
+        shown = ", ".join(present) or "none"
+        msg = f"--split {split}: no such samples (splits present: {shown}; or --split all)"
+        raise ConfigError(msg)
+    rows = splits == split
+    keys = {k: v[rows] for k, v in probs.keys.items()}
+    return ProbTable(
+        probs.P[rows], probs.classes, keys, probs.source, probs.provenance, probs.path
+    ), split
+
+
+def evaluate(
+    sources: list[Path],
+    *,
+    split: str = "auto",
+    minimums: dict[str, float | None] | None = None,
+    baseline: Path | None = None,
+    max_drop: float = 0.0,
+    probs_out: Path | None = None,
+    plot: Path | None = None,
+) -> Evaluation:
+    """Score a model (``MODEL.skops FEATURES...``) or a probability table (``PROBS``)."""
+    if not sources:
+        msg = "give MODEL.skops FEATURES..., or one PROBS.parquet"
+        raise ConfigError(msg)
+    model_path: Path | None = None
+    if sources[0].suffix == ".skops":
+        model_path = sources[0]
+        if len(sources) < 2:
+            msg = f"{model_path}: give the feature table(s) to evaluate it on after the model"
+            raise ConfigError(msg)
+        probs = predict_probs(model_path, sources[1:])
+    elif len(sources) == 1:
+        probs = read_probs(sources[0])
+    else:
+        msg = "several probability tables: combine them with `terrainctl fuse` first"
+        raise ConfigError(msg)
+    probs, chosen = select_split(probs, split)
+    labels = probs.labels()
+    if labels is None:
+        msg = f"{probs.path}: samples without a label cannot be scored (label them in the manifest)"
+        raise DatasetError(msg)
+    unknown = sorted(set(labels.tolist()) - set(probs.classes))
+    if unknown:
+        msg = (
+            f"{probs.path}: label(s) {', '.join(unknown)} not among the classifier's classes "
+            f"({', '.join(probs.classes)})"
+        )
+        raise DatasetError(msg)
+    predicted = np.asarray(probs.classes, dtype=object)[np.argmax(probs.P, axis=1)]
+    scores = score(labels, predicted, probs.classes)
+    index = {c: i for i, c in enumerate(probs.classes)}
+    y = np.array([index[label] for label in labels], dtype=np.intp)
+    report: dict[str, Any] = {
+        "terrainctl_version": __version__,
+        "source": probs.source,
+        "model": str(model_path) if model_path else probs.provenance.get("model"),
+        "split": chosen,
+        **scores,
+        "ece": expected_calibration_error(probs.P, y),
+        "pairing": probs.provenance.get("pairing"),
+    }
+    failures = _gate(report, minimums or {})
+    report["baseline"] = None
+    if baseline is not None:
+        before = _read_report(baseline)
+        changes, dropped = compare_baseline(report, before, max_drop)
+        report["baseline"] = {"path": str(baseline), "max_drop": max_drop, "changes": changes}
+        failures += dropped
+    report["passed"] = not failures
+    report["failures"] = failures
+    validate(report, "report", Path("evaluate --json"))
+    if probs_out is not None:
+        write_probs(probs, probs_out)
+    if plot is not None:
+        from terrainctl.io.plots import confusion_png
+
+        title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
+        confusion_png(report["confusion"], probs.classes, plot, title)
+    return Evaluation(report, probs, failures)
+
+
+def _gate(report: dict[str, Any], minimums: dict[str, float | None]) -> list[str]:
+    gates = []
+    for metric in GATED:
+        minimum = minimums.get(metric)
+        if minimum is not None:
+            value = float(report[metric])
+            gates.append(
+                {"metric": metric, "minimum": minimum, "value": value, "passed": value >= minimum}
+            )
+    report["gates"] = gates
+    return check_gates(report, minimums)
+
+
+def _read_report(path: Path) -> dict[str, Any]:
+    try:
+        doc: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as err:
+        msg = f"--baseline {path}: not a readable JSON report ({err}); write one with --json"
+        raise ConfigError(msg) from None
+    validate(doc, "report", path)
+    return doc
