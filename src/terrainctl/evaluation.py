@@ -121,6 +121,9 @@ def evaluate(
     if not sources:
         msg = "give MODEL.skops FEATURES..., or one PROBS.parquet"
         raise ConfigError(msg)
+    if max_drop < 0:
+        msg = f"--max-drop {max_drop}: must be >= 0 (the largest drop allowed)"
+        raise ConfigError(msg)
     model_path: Path | None = None
     if sources[0].suffix == ".skops":
         model_path = sources[0]

@@ -74,8 +74,11 @@ def _names(tables: list[ProbTable]) -> list[str]:
     if len(set(names)) < len(names):
         names = [f"{t.source}:{Path(t.path).stem}" for t in tables]
     if len(set(names)) < len(names):
-        msg = "the same probability table is given twice"
-        raise ConfigError(msg)
+        paths = [str(Path(t.path).resolve()) for t in tables]
+        if len(set(paths)) < len(paths):
+            msg = "the same probability table is given twice"
+            raise ConfigError(msg)
+        names = [f"{t.source}#{i + 1}" for i, t in enumerate(tables)]
     return names
 
 
@@ -214,11 +217,15 @@ def fuse(
     if rule != "all" and rule not in RULES:
         msg = f"--rule {rule!r}: unknown (use {', '.join(RULES)} or all)"
         raise ConfigError(msg)
-    tables = []
+    raw = [read_probs(path) for path in paths]
+    if split == "auto":
+        # one choice for every table: test when each has test samples
+        has_test = all(
+            t.keys.get("split") is not None and (t.keys["split"] == "test").any() for t in raw
+        )
+        split = "test" if has_test else "all"
+    tables = [select_split(t, split)[0] for t in raw]
     chosen = split
-    for path in paths:
-        table, chosen = select_split(read_probs(path), split)
-        tables.append(table)
     paired = pair(tables, align, tolerance_s)
     calibration = None
     if calibrate is not None:

@@ -396,28 +396,16 @@ def _rules_table(rules: dict[str, dict[str, float]], title: str) -> Table:
 
 
 def _subsets_table(subsets: list[dict[str, Any]]) -> Table:
-    table = Table(
-        title="modality subsets (accuracy per rule; best rule's precision / recall)",
-        title_justify="left",
-    )
+    table = Table(title="modality subsets: accuracy per rule", title_justify="left")
     rules = next((list(s["rules"]) for s in subsets if s["best"] != "single"), [])
-    table.add_column("modalities")
+    table.add_column("modalities", overflow="fold")
     for rule in rules:
         table.add_column(rule, justify="right")
-    for column in ("best", "precision", "recall"):
-        table.add_column(column, justify="right")
+    table.add_column("best", justify="right")
     for s in subsets:
         if s["best"] == "single":
-            only = s["rules"]["single"]
-            cells = [f"{only['accuracy']:.4f}"] + [""] * (len(rules) - 1)
+            cells = [f"{s['rules']['single']['accuracy']:.3f}"] + [""] * (len(rules) - 1)
         else:
-            cells = [f"{s['rules'][r]['accuracy']:.4f}" for r in rules]
-        best = s["rules"][s["best"]]
-        table.add_row(
-            " + ".join(s["modalities"]),
-            *cells,
-            s["best"],
-            f"{best['macro_precision']:.4f}",
-            f"{best['macro_recall']:.4f}",
-        )
+            cells = [f"{s['rules'][r]['accuracy']:.3f}" for r in rules]
+        table.add_row("+".join(s["modalities"]), *cells, s["best"])
     return table

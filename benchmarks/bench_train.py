@@ -1,0 +1,124 @@
+"""Training time: the seed-000-scale grid search, and a 20,000-sample table.
+
+    python benchmarks/bench_train.py [--repeats 3] [--skip-large]
+
+(a) 360 samples × 168 features × 12 classes (seed 000's 30 training steps per terrain,
+    Eq. 2's stat+Fourier vector), 60 runs of 6 steps: the default svm-rbf grid (LIBSVM's
+    110 points of C × gamma) with 5 grouped folds, through ``terrainctl.models.fit_model``
+    (grid + the final sigmoid-calibrated fit), side by side with scikit-learn's own
+    ``GridSearchCV(SVC())`` over the same grid and folds (no calibration): medians and the
+    ratio, alternating repeats.
+(b) 20,000 samples (+ 5,000 held out) of the same shape: fit time and held-out accuracy
+    of one svm-rbf fit at fixed C, gamma (with its calibration folds), svm-rbf-approx
+    (Nystroem 500 + linear SVM) and svm-linear — one repeat each (minutes).
+Data: scikit-learn's make_classification (seeded) with a per-run offset, so grouped
+folds mean something. This machine is shared: read ratios, not absolute seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def _table(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from sklearn.datasets import make_classification
+
+    x, y = make_classification(
+        n_samples=n,
+        n_features=168,
+        n_informative=24,
+        n_redundant=24,
+        n_classes=12,
+        n_clusters_per_class=1,
+        class_sep=1.2,
+        random_state=seed,
+    )
+    order = np.argsort(y, kind="stable")
+    x, y = x[order], y[order]
+    groups = np.array([f"{c}/{i // 6}" for c, i in zip(y, range(n), strict=True)])
+    rng = np.random.default_rng(seed)
+    for g in np.unique(groups):
+        x[groups == g] += rng.normal(0, 0.3, x.shape[1])
+    return x, np.array([f"t{c:02d}" for c in y]), groups
+
+
+def grid_scale(repeats: int) -> None:
+    from sklearn.model_selection import GridSearchCV
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import MinMaxScaler
+    from sklearn.svm import SVC
+
+    from terrainctl.models import MODELS, cv_splits, fit_model
+
+    x, y, groups = _table(360, 0)
+    spec = MODELS["svm-rbf"]
+    splits = cv_splits("grouped", y, groups, folds=5, seed=0)
+    grid = {k: v for k, v in spec.grid.items()}
+    ours, theirs = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        result = fit_model(spec, x, y, groups, seed=0)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        search = GridSearchCV(
+            Pipeline([("scale", MinMaxScaler()), ("clf", SVC())]),
+            grid,
+            cv=splits,
+            scoring="accuracy",
+        ).fit(x, y)
+        theirs.append(time.perf_counter() - t)
+    same = result.best_params == search.best_params_
+    print(f"(a) grid {len(result.candidates)} points x {len(splits)} grouped folds, 360 x 168:")
+    print(f"    terrainctl fit_model   median {statistics.median(ours):7.2f} s  {ours}")
+    print(f"    sklearn GridSearchCV   median {statistics.median(theirs):7.2f} s  {theirs}")
+    ratio = statistics.median(ours) / statistics.median(theirs)
+    print(
+        f"    ratio {ratio:.2f} (ours includes the calibrated final fit); same choice: {same} "
+        f"{result.best_params}; CV accuracy {result.cv['mean']:.4f}"
+    )
+
+
+def large() -> None:
+    from sklearn.metrics import accuracy_score
+
+    from terrainctl.models import MODELS, fit_model
+
+    x, y, groups = _table(25_000, 1)
+    rng = np.random.default_rng(1)
+    held = np.zeros(len(y), dtype=bool)
+    held[rng.choice(len(y), 5_000, replace=False)] = True
+    print("(b) 20,000 training samples x 168, 12 classes (5,000 held out), one repeat:")
+    fixed = {
+        "svm-rbf": {"clf__C": [8.0], "clf__gamma": [2.0**-7]},
+        "svm-rbf-approx": {"clf__C": [8.0], "map__gamma": [2.0**-7]},
+        "svm-linear": {},
+    }
+    for name, grid in fixed.items():
+        t = time.perf_counter()
+        result = fit_model(
+            MODELS[name], x[~held], y[~held], groups[~held], grid=grid, folds=2, seed=0
+        )
+        elapsed = time.perf_counter() - t
+        accuracy = accuracy_score(y[held], result.pipeline.predict(x[held]))
+        print(
+            f"    {name:15s} {elapsed:8.1f} s (2-fold CV + calibrated fit)  "
+            f"held-out accuracy {accuracy:.4f}"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--skip-large", action="store_true")
+    args = parser.parse_args()
+    grid_scale(args.repeats)
+    if not args.skip_large:
+        large()
+
+
+if __name__ == "__main__":
+    main()

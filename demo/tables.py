@@ -1,0 +1,102 @@
+"""Gather the JSON that `terrainctl evaluate --json` / `train` wrote into the seeds' layouts.
+
+    python demo/tables.py table1 REPORTS_DIR          # seed 000 Table 1 (a report per modality)
+    python demo/tables.py table2 TABLE2_DIR [--plot]  # seed 002 Table 2 (L<level>-<filter>/ cards)
+
+No number is computed here: each cell is read from a report or a model card.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+# seed 000 Table 1 (precision, recall) and seed 002 Table 2 (accuracy), for comparison
+PAPER_T1 = {
+    "tactile-stats": (0.7639, 0.7970),
+    "tactile-fft": (0.8611, 0.9053),
+    "tactile-stats+fft": (0.8611, 0.9070),
+    "cloud-patch": (0.4792, 0.4590),
+    "vision-hsv": (0.6597, 0.6011),
+}
+PAPER_T2 = {
+    ("false", "lda"): [70.16, 92.99, 94.57, 92.72],
+    ("false", "svm-linear"): [77.65, 90.86, 95.27, 96.32],
+    ("true", "lda"): [83.46, 94.78, 96.71, 95.12],
+    ("true", "svm-linear"): [92.78, 97.02, 98.13, 98.46],
+}
+
+
+def table1(reports: Path) -> None:
+    table = Table(
+        title="seed 000 Table 1 analogue: SVM-RBF per modality, test split", title_justify="left"
+    )
+    for column in ("features", "samples", "accuracy", "macro P", "macro R", "paper P", "paper R"):
+        table.add_column(column, justify="left" if column == "features" else "right")
+    for name, (paper_p, paper_r) in PAPER_T1.items():
+        path = reports / f"{name}.json"
+        if not path.is_file():
+            continue
+        r = json.loads(path.read_text())
+        table.add_row(
+            name,
+            str(r["n_samples"]),
+            f"{r['accuracy']:.4f}",
+            f"{r['macro_precision']:.4f}",
+            f"{r['macro_recall']:.4f}",
+            f"{paper_p:.4f}",
+            f"{paper_r:.4f}",
+        )
+    Console().print(table)
+    Console().print(
+        "(the paper's 'precision' is the accuracy of a test set with equal class counts)"
+    )
+
+
+def table2(root: Path, plot: Path | None) -> None:
+    table = Table(
+        title="seed 002 Table 2 analogue: accuracy (%) on the test split", title_justify="left"
+    )
+    table.add_column("depth")
+    table.add_column("model")
+    for level in (2, 3, 4, 5):
+        table.add_column(f"level {level}", justify="right")
+    table.add_column("paper (levels 2-5)", justify="right")
+    bars: dict[str, dict[str, float]] = {}
+    for filtered in ("false", "true"):
+        for model in ("lda", "svm-linear"):
+            cells = []
+            for level in (2, 3, 4, 5):
+                card = root / f"L{level}-{filtered}" / f"{model}.card.json"
+                test = json.loads(card.read_text())["test"] if card.is_file() else None
+                cells.append(f"{100 * test['accuracy']:.2f}" if test else "-")
+                if test:
+                    key = f"L{level} {'filt' if filtered == 'true' else 'raw'}"
+                    bars.setdefault(key, {})[model] = test["accuracy"]
+            paper = " ".join(f"{v:.1f}" for v in PAPER_T2[(filtered, model)])
+            table.add_row("filtered" if filtered == "true" else "unfiltered", model, *cells, paper)
+    Console().print(table)
+    if plot is not None:
+        from terrainctl.io.plots import bars_png
+
+        bars_png(bars, plot, "seed 002 Table 2 analogue: test accuracy", ylabel="accuracy")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("which", choices=["table1", "table2"])
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--plot", type=Path)
+    args = parser.parse_args()
+    if args.which == "table1":
+        table1(args.folder)
+    else:
+        table2(args.folder, args.plot)
+
+
+if __name__ == "__main__":
+    main()
