@@ -169,21 +169,25 @@ def train(
 
 
 def confusion_table(report: dict[str, Any]) -> Table:
-    """The confusion matrix with class names, true classes down, predictions across."""
+    """The confusion matrix, true classes down (numbered), predicted classes across."""
     classes = report["classes"]
-    short = [c[:6] for c in classes]
     table = Table(title="confusion (rows true, columns predicted)", title_justify="left")
-    table.add_column("true \\ predicted")
-    for name in short:
-        table.add_column(name, justify="right")
+    table.add_column("true class")
+    for k in range(len(classes)):
+        table.add_column(str(k + 1), justify="right")
     table.add_column("recall", justify="right")
     for i, row in enumerate(report["confusion"]):
         recall = report["per_class"][classes[i]]["recall"]
         cells = [
             f"[bold]{v}[/bold]" if j == i else (str(v) if v else "·") for j, v in enumerate(row)
         ]
-        table.add_row(classes[i], *cells, f"{recall:.3f}")
-    precision = [f"{report['per_class'][c]['precision']:.2f}" for c in classes]
+        table.add_row(f"{i + 1} {classes[i]}", *cells, f"{recall:.2f}")
+    precision = [
+        f".{round(100 * report['per_class'][c]['precision']):02d}"
+        if report["per_class"][c]["precision"] < 1
+        else "1"
+        for c in classes
+    ]
     table.add_row("precision", *precision, "", style="dim")
     return table
 
