@@ -154,3 +154,13 @@ def test_every_model_fits_and_gives_probabilities(name: str) -> None:
 def test_unknown_scaler_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="--scaler 'robust'"):
         build_pipeline(MODELS["lda"], scaler="robust", seed=0)
+
+
+def test_a_model_that_cannot_fit_anywhere_names_the_reason() -> None:
+    # 3 classes x 4 samples in 18 dimensions: every class covariance is singular for QDA
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(12, 18))
+    y = np.repeat(np.array(["a", "b", "c"]), 4)
+    groups = np.array([f"{c}{i % 2}" for c, i in zip(y, range(12), strict=True)])
+    with pytest.raises(ConfigError, match=r"--model qda cannot be fit .*not full rank"):
+        fit_model(MODELS["qda"], x, y, groups, protocol="stratified", folds=2)

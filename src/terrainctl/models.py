@@ -334,11 +334,22 @@ def fit_model(
     splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
     points = list(ParameterGrid(space)) if space else [{}]
     candidates = []
+    failure = ""
     for i, params in enumerate(points):
-        scores = _fold_scores(clone(base).set_params(**params), features, y, splits, jobs)
-        candidates.append(Candidate(dict(params), scores))
+        try:
+            scores = _fold_scores(clone(base).set_params(**params), features, y, splits, jobs)
+        except (ValueError, np.linalg.LinAlgError) as err:
+            # e.g. QDA on a class with fewer samples than features: this point is unusable
+            failure = f"{type(err).__name__}: {str(err).splitlines()[0]}"
+        else:
+            candidates.append(Candidate(dict(params), scores))
         if on_candidate is not None:
             on_candidate(i + 1, len(points))
+    if not candidates:
+        msg = (f"--model {spec.name} cannot be fit on these features at any grid point "
+               f"({failure}); try another --model or --grid (e.g. qda: --grid solver=eigen "
+               "--grid shrinkage=auto)")
+        raise ConfigError(msg)
     # the first of the best, as GridSearchCV picks
     best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
     chosen = candidates[best]
