@@ -346,9 +346,11 @@ def fit_model(
         if on_candidate is not None:
             on_candidate(i + 1, len(points))
     if not candidates:
-        msg = (f"--model {spec.name} cannot be fit on these features at any grid point "
-               f"({failure}); try another --model or --grid (e.g. qda: --grid solver=eigen "
-               "--grid shrinkage=auto)")
+        msg = (
+            f"--model {spec.name} cannot be fit on these features at any grid point "
+            f"({failure}); try another --model or --grid (e.g. qda: --grid solver=eigen "
+            "--grid shrinkage=auto)"
+        )
         raise ConfigError(msg)
     # the first of the best, as GridSearchCV picks
     best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
