@@ -13,7 +13,9 @@ a session) are never on both sides of a fold.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -264,17 +266,23 @@ class FitResult:
     fit_time_s: float
 
 
+@contextmanager
+def _quiet_fit() -> Iterator[None]:
+    """Silence sklearn's per-fit chatter: a fold missing a class, a collinear QDA, an MLP
+    that stops at max_iter are scored (or fitted) like any other."""
+    from sklearn.exceptions import ConvergenceWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", (ConvergenceWarning, UserWarning, RuntimeWarning))
+        yield
+
+
 def _fold_scores(
     pipeline: Any, features: NDArray[Any], y: NDArray[Any], splits: Splits, jobs: int
 ) -> list[float]:
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
     from sklearn.model_selection import cross_val_score
 
-    with warnings.catch_warnings():
-        # a fold missing a class, or a collinear QDA, is scored like any other fold
-        warnings.simplefilter("ignore", (ConvergenceWarning, UserWarning, RuntimeWarning))
+    with _quiet_fit():
         scores = cross_val_score(
             pipeline, features, y, cv=splits, n_jobs=jobs, scoring="accuracy", error_score="raise"
         )
@@ -384,12 +392,7 @@ def fit_model(
     probability: dict[str, Any] = {"method": "native"}
     if spec.calibrate:
         final, probability = _calibrated(final, y, groups, seed)
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", (ConvergenceWarning, UserWarning, RuntimeWarning))
+    with _quiet_fit():
         final.fit(features, y)
     return FitResult(
         final,
