@@ -19,9 +19,9 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from terrainctl.errors import ModelError, OutputError
+from terrainctl.errors import ModelError
 from terrainctl.io.dataset import validate
-from terrainctl.io.tables import atomic_path
+from terrainctl.io.tables import write_bytes_atomic
 
 # types terrainctl's pipelines contain that skops does not trust by default
 TRUSTED_TYPES = frozenset(
@@ -72,25 +72,14 @@ def _canonical(archive: bytes) -> bytes:
     return out.getvalue()
 
 
-def _write_atomic(data: bytes, final: Path) -> None:
-    try:
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = atomic_path(final)
-        tmp.write_bytes(data)
-        tmp.replace(final)
-    except OSError as err:
-        msg = f"{final}: cannot write ({err.strerror or err}); choose another output path"
-        raise OutputError(msg) from None
-
-
 def save_model(model: Any, card: dict[str, Any], path: Path) -> Path:
     """Write ``path`` (skops) and its card; the card is validated first. Returns the card path."""
     import skops.io as sio
 
     validate(card, "model_card", card_path(path))
-    _write_atomic(_canonical(sio.dumps(model)), path)
+    write_bytes_atomic(_canonical(sio.dumps(model)), path)
     text = json.dumps(card, indent=2, sort_keys=True) + "\n"
-    _write_atomic(text.encode(), card_path(path))
+    write_bytes_atomic(text.encode(), card_path(path))
     return card_path(path)
 
 

@@ -6,13 +6,13 @@ same bytes with the same matplotlib.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from terrainctl.errors import OutputError
-from terrainctl.io.tables import atomic_path
+from terrainctl.io.tables import write_bytes_atomic
 
 
 def _pyplot() -> Any:
@@ -26,16 +26,12 @@ def _pyplot() -> Any:
 
 def _save(fig: Any, path: Path) -> None:
     plt = _pyplot()
+    buffer = io.BytesIO()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = atomic_path(path)
-        fig.savefig(tmp, format="png", dpi=120, metadata={"Software": None})
-        tmp.replace(path)
-    except OSError as err:
-        msg = f"{path}: cannot write the figure ({err.strerror or err})"
-        raise OutputError(msg) from None
+        fig.savefig(buffer, format="png", dpi=120, metadata={"Software": None})
     finally:
         plt.close(fig)
+    write_bytes_atomic(buffer.getvalue(), path)
 
 
 def confusion_png(confusion: list[list[int]], classes: list[str], path: Path, title: str) -> None:

@@ -275,6 +275,19 @@ def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
     return pa.array(values, typ)
 
 
+def write_bytes_atomic(data: bytes, final: Path) -> None:
+    """Write ``data`` to ``final`` via a temporary file and rename (model files, cards, PNGs)."""
+    tmp = atomic_path(final)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(data)
+        os.replace(tmp, final)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f"{final}: cannot be written ({err.strerror or err}); choose another output path"
+        raise OutputError(msg) from None
+
+
 def write_table_atomic(table: pa.Table, final: Path) -> None:
     """Write a whole table to ``final`` via a temporary file and rename."""
     final.parent.mkdir(parents=True, exist_ok=True)
