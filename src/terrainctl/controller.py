@@ -10,6 +10,7 @@ its trials; ties go to the faster speed (the robot should move as fast as possib
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,3 +82,106 @@ def speed_table(
                 raise ConfigError(msg)
             table[i, k] = (1.0 - speed + float(np.mean(norm[cell]))) / 2.0
     return SpeedTable(lift, order, speeds, table)
+
+
+def speed_tables(
+    terrains: NDArray[Any],
+    v_lift: NDArray[np.float64],
+    v_down: NDArray[np.float64],
+    std_z: NDArray[np.float64],
+) -> dict[float, SpeedTable]:
+    """One :func:`speed_table` per lift speed present in the trials."""
+    lifts = sorted({round(float(x), 6) for x in v_lift})
+    tables = {}
+    for lift in lifts:
+        rows = np.isclose(v_lift, lift)
+        tables[lift] = speed_table(terrains[rows], v_down[rows], std_z[rows], lift=lift)
+    return tables
+
+
+def state_name(speed: float) -> str:
+    """0.8 → ``V08`` (the seed's state names); 0.75 → ``V075``."""
+    tenths = speed * 10
+    if abs(tenths - round(tenths)) < 1e-9:
+        return f"V{round(tenths):02d}"
+    return "V" + f"{speed:g}".replace(".", "")
+
+
+@dataclass
+class Supervisor:
+    """S = (X, E, f, x0, Xm) of seed 000 Eqs. 10–12.
+
+    ``states`` are the distinct optimal speeds (``V08``…), ``events`` name terrain classes
+    (or groups of them); ``f`` sends every state on an event to that event's speed state.
+    ``terrain_event`` maps each terrain to the event it raises.
+    """
+
+    states: list[str]
+    speed: dict[str, float]
+    events: list[str]
+    target: dict[str, str]
+    terrain_event: dict[str, str]
+    initial: str
+    marked: list[str]
+
+    def transitions(self) -> list[tuple[str, str, str]]:
+        """(from state, event, to state) for every state and event: f is total."""
+        return [(x, e, self.target[e]) for x in self.states for e in self.events]
+
+    def step(self, state: str, terrain: str) -> str:
+        """The state after the event ``terrain`` raises."""
+        return self.target[self.terrain_event[terrain]]
+
+
+def build_supervisor(
+    optimum: dict[str, float],
+    *,
+    events: str = "per-class",
+    abbrev: dict[str, str] | None = None,
+    initial: str | None = None,
+) -> Supervisor:
+    """The supervisor of an optimum table (terrain → v_down).
+
+    ``events="per-class"``: one event per terrain (its abbreviation when known).
+    ``"grouped"``: one event per terrain whose speed differs from the default group (the
+    speed most terrains share; ties to the faster) and one neutral event ``nt`` for the rest.
+    ``initial`` defaults to the default group's state (where most terrains are walked).
+    """
+    if not optimum:
+        msg = "no terrains in the speed table"
+        raise ConfigError(msg)
+    names = abbrev or {}
+    speeds = sorted(set(optimum.values()), reverse=True)
+    counts = {v: sum(1 for s in optimum.values() if s == v) for v in speeds}
+    default = max(speeds, key=lambda v: (counts[v], v))
+    state_of = {v: state_name(v) for v in speeds}
+    terrain_event: dict[str, str] = {}
+    target: dict[str, str] = {}
+    for terrain in sorted(optimum):
+        v = optimum[terrain]
+        if events == "grouped" and v == default:
+            event = "nt"
+        elif events in ("grouped", "per-class"):
+            event = names.get(terrain, terrain)
+        else:
+            msg = f"--events {events!r}: unknown (use per-class or grouped)"
+            raise ConfigError(msg)
+        terrain_event[terrain] = event
+        target[event] = state_of[v]
+    if len(set(terrain_event.values())) < len(terrain_event) and events == "per-class":
+        msg = "two terrains share an abbreviation; event names must be distinct"
+        raise ConfigError(msg)
+    states = [state_of[v] for v in speeds]
+    start = initial or state_of[default]
+    if start not in states:
+        msg = f"--initial {start!r}: not a state (states: {', '.join(states)})"
+        raise ConfigError(msg)
+    return Supervisor(
+        states,
+        {state_of[v]: v for v in speeds},
+        sorted(target),
+        target,
+        terrain_event,
+        start,
+        list(states),
+    )

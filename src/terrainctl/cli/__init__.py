@@ -273,10 +273,11 @@ def features(
     out.print(table)
 
 
-# the commands of cli/learn.py register themselves on `app` (they import it from here)
+# the commands of cli/learn.py and cli/control.py register themselves on `app`
+from terrainctl.cli import control as _control  # noqa: E402
 from terrainctl.cli import learn as _learn  # noqa: E402
 
-__all__ = ["_learn", "app", "main"]
+__all__ = ["_control", "_learn", "app", "main"]
 
 
 def main() -> None:

@@ -81,3 +81,92 @@ def bars_png(
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     _save(fig, path)
+
+
+def performance_png(
+    terrains: list[str],
+    speeds: list[float],
+    performance: Any,
+    optimum: dict[str, float],
+    path: Path,
+    title: str,
+) -> None:
+    """Eq. 9 curves per terrain over v_down, and the bar chart of each terrain's optimum
+    (seed 000 Figs. 20–23)."""
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    cmap = plt.get_cmap("tab20")
+    for i, terrain in enumerate(terrains):
+        left.plot(
+            speeds, performance[i], marker="o", ms=3, lw=1.2, color=cmap(i % 20), label=terrain
+        )
+    left.set_xlabel("v_down (fraction of max servo speed)")
+    left.set_ylabel("performance (Eq. 9), lower is better")
+    left.legend(fontsize=6, ncol=2)
+    left.set_title(title, fontsize=10)
+    x = np.arange(len(terrains))
+    right.bar(x, [optimum[t] for t in terrains], color=[cmap(i % 20) for i in x])
+    right.set_xticks(x, terrains, rotation=60, ha="right", fontsize=7)
+    right.set_ylim(min(speeds) - 0.05, max(speeds) + 0.05)
+    right.set_ylabel("optimal v_down")
+    right.set_title("minimum of Eq. 9 per terrain", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def automaton_png(
+    states: list[str],
+    transitions: list[tuple[str, str, str]],
+    initial: str,
+    path: Path,
+    title: str,
+) -> None:
+    """States on a circle, one arrow per (from, to) pair labelled with its events."""
+    plt = _pyplot()
+    n = len(states)
+    angle = np.pi / 2 - 2 * np.pi * np.arange(n) / max(n, 1)
+    pos = {s: (np.cos(a), np.sin(a)) for s, a in zip(states, angle, strict=True)}
+    labels: dict[tuple[str, str], list[str]] = {}
+    for x1, event, x2 in transitions:
+        labels.setdefault((x1, x2), []).append(event)
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    for (x1, x2), events in labels.items():
+        (ax1, ay1), (ax2, ay2) = pos[x1], pos[x2]
+        text = ", ".join(events)
+        if x1 == x2:
+            ax.annotate(
+                text,
+                (ax1 * 1.45, ay1 * 1.45),
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="dimgray",
+            )
+            ax.add_patch(plt.Circle((ax1 * 1.18, ay1 * 1.18), 0.1, fill=False, color="gray"))
+            continue
+        ax.annotate(
+            "",
+            (ax2, ay2),
+            (ax1, ay1),
+            arrowprops={
+                "arrowstyle": "-|>",
+                "color": "steelblue",
+                "shrinkA": 18,
+                "shrinkB": 18,
+                "connectionstyle": "arc3,rad=0.15",
+            },
+        )
+        mx, my = (ax1 + ax2) / 2, (ay1 + ay2) / 2
+        nx, ny = (ay2 - ay1) * 0.12, -(ax2 - ax1) * 0.12  # the side arc3 bends towards
+        ax.text(mx + nx, my + ny, text, fontsize=7, ha="center", va="center", color="steelblue")
+    for state, (x, y) in pos.items():
+        ax.add_patch(
+            plt.Circle((x, y), 0.14, color="white", ec="black", lw=2.5 if state == initial else 1.2)
+        )
+        ax.text(x, y, state, ha="center", va="center", fontsize=9)
+    ax.set_xlim(-1.8, 1.8)
+    ax.set_ylim(-1.8, 1.8)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.set_title(f"{title} (bold: initial state; all states marked)", fontsize=9)
+    _save(fig, path)

@@ -1,0 +1,220 @@
+"""``terrainctl synth-controller``: acceleration-grid trials → a verified gait supervisor.
+
+Trials come from an ``accel-trial`` feature table (its captures supply each trial's
+``v_lift`` / ``v_down`` from the manifest's params), or from a captures folder / raw
+gait-grid dataset (the extractor runs first, cached). Eq. 9 picks each terrain's speed,
+:func:`terrainctl.controller.build_supervisor` the automaton, :mod:`terrainctl.des` checks
+and synthesises it with libFAUDES.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from terrainctl import __version__
+from terrainctl.controller import SpeedTable, Supervisor, build_supervisor, speed_tables
+from terrainctl.des import Synthesis, synthesise
+from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.controller_store import DOT_LIMIT, write_controller_json, write_generator
+from terrainctl.io.feature_tables import FeatureTable, read_feature_table
+
+NORMALISATION = "min-max of std(a_axis) over every trial of the same v_lift, then mean per cell"
+
+
+@dataclass
+class Trials:
+    """One row per trial: terrain, v_lift, v_down, std of the chosen axis (m/s²)."""
+
+    terrain: np.ndarray[Any, Any]
+    v_lift: np.ndarray[Any, Any]
+    v_down: np.ndarray[Any, Any]
+    std: np.ndarray[Any, Any]
+
+
+@dataclass
+class ControllerSummary:
+    directory: Path
+    tables: dict[float, SpeedTable]
+    supervisor: Supervisor
+    synthesis: Synthesis
+    files: list[str]
+    notes: list[str]
+
+
+def _captures_for(table_path: Path, captures: Path | None) -> Path:
+    if captures is not None:
+        return captures
+    for guess in (table_path.parent / ".captures", table_path.parent.parent / "captures"):
+        if (guess / "recordings.parquet").is_file():
+            return guess
+    msg = (
+        f"{table_path}: the trials' v_lift / v_down are in the captures' manifest params; "
+        "pass --captures CAPTURES_DIR"
+    )
+    raise ConfigError(msg)
+
+
+def load_trials(source: Path, *, axis: str, captures: Path | None, cache: Path) -> Trials:
+    """Trials from an accel-trial table (+ captures) or from captures / a raw dataset."""
+    from terrainctl.io.capture_reader import read_recordings
+
+    if source.is_file():
+        table = read_feature_table(source)
+        captures = _captures_for(source, captures)
+    else:
+        from terrainctl.featurize import ensure_captures, extract_features
+
+        captures = ensure_captures(source, cache)
+        summary = extract_features(captures, cache, extractors=["accel-trial"], reuse=True)
+        table = read_feature_table(summary[0].path)
+    if table.sources[0].extractor != "accel-trial":
+        msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
+        raise DatasetError(msg)
+    params = {r["recording_id"]: json.loads(r["params"] or "{}") for r in read_recordings(captures)}
+    return _trials(table, params, axis, source)
+
+
+def _trials(
+    table: FeatureTable, params: dict[str, dict[str, Any]], axis: str, where: Path
+) -> Trials:
+    column = f"a{axis}_std"
+    if column not in table.names:
+        msg = f"{where}: no column {column} (--axis {axis}); axes: x, y, z"
+        raise ConfigError(msg)
+    lifts, downs = [], []
+    for rid in table.keys["recording_id"]:
+        p = params.get(rid, {})
+        if "v_lift" not in p or "v_down" not in p:
+            msg = (
+                f"{where}: recording {rid} has no v_lift / v_down in its manifest params; "
+                "add them to the manifest (params = {{ v_lift = 0.8, v_down = 0.6 }})"
+            )
+            raise DatasetError(msg)
+        lifts.append(float(p["v_lift"]))
+        downs.append(float(p["v_down"]))
+    std = table.X[:, table.names.index(column)]
+    return Trials(table.labels(), np.array(lifts), np.array(downs), std)
+
+
+def synth_controller(
+    source: Path,
+    out: Path,
+    *,
+    lift: float = 0.8,
+    axis: str = "z",
+    events: str = "per-class",
+    initial: str | None = None,
+    captures: Path | None = None,
+    step_event: bool = False,
+    plots: bool = True,
+) -> ControllerSummary:
+    """Build, check and write the controller directory."""
+    from terrainctl.synthetic.terrains12 import ABBREV
+
+    if axis not in ("x", "y", "z"):
+        msg = f"--axis {axis!r}: use x, y or z"
+        raise ConfigError(msg)
+    trials = load_trials(source, axis=axis, captures=captures, cache=out / ".cache")
+    tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
+    chosen = next((t for v, t in tables.items() if np.isclose(v, lift)), None)
+    if chosen is None:
+        have = ", ".join(f"{v:g}" for v in tables)
+        msg = f"--lift {lift:g}: no trials at that lift speed (present: {have})"
+        raise ConfigError(msg)
+    optimum = chosen.optimum()
+    sup = build_supervisor(optimum, events=events, abbrev=ABBREV, initial=initial)
+    synthesis = synthesise(sup, step_event=step_event)
+    files, notes = _write(out, tables, chosen, sup, synthesis, plots)
+    listed = sorted([*files, "controller.json"])
+    doc = {
+        "terrainctl_version": __version__,
+        "lift": float(chosen.lift),
+        "axis": axis,
+        "events": events,
+        "normalisation": NORMALISATION,
+        "speed_tables": {
+            f"{v:g}": {
+                "speeds": t.speeds,
+                "performance": {n: t.performance[i].tolist() for i, n in enumerate(t.terrains)},
+                "optimum": t.optimum(),
+            }
+            for v, t in tables.items()
+        },
+        "optimum": optimum,
+        "supervisor": {
+            "states": sup.speed,
+            "events": {
+                e: {
+                    "state": sup.target[e],
+                    "terrains": sorted(t for t, ev in sup.terrain_event.items() if ev == e),
+                }
+                for e in sup.events
+            },
+            "terrain_event": sup.terrain_event,
+            "transitions": [list(t) for t in sup.transitions()],
+            "initial": sup.initial,
+            "marked": sup.marked,
+        },
+        "checks": synthesis.checks | {"step_event_modelled": step_event},
+        "explanation": synthesis.explanation,
+        "files": listed,
+    }
+    write_controller_json(doc, out / "controller.json")
+    return ControllerSummary(out, tables, sup, synthesis, listed, notes)
+
+
+def _write(
+    out: Path,
+    tables: dict[float, SpeedTable],
+    chosen: SpeedTable,
+    sup: Supervisor,
+    synthesis: Synthesis,
+    plots: bool,
+) -> tuple[list[str], list[str]]:
+    files, notes = [], []
+    for name, gen in (
+        ("supervisor.gen", synthesis.supervisor),
+        ("plant.gen", synthesis.plant),
+        ("spec.gen", synthesis.spec),
+        ("supcon.gen", synthesis.supremal),
+    ):
+        write_generator(gen, out / name)
+        files.append(name)
+    transitions = sup.transitions()
+    if len(transitions) <= DOT_LIMIT:
+        write_generator(synthesis.supervisor, out / "supervisor.dot", dot=True)
+        files.append("supervisor.dot")
+    else:
+        notes.append(
+            f"supervisor.dot not written: {len(transitions)} transitions > {DOT_LIMIT} "
+            "(unreadable as a drawing); use supervisor.gen or controller.json"
+        )
+    if plots:
+        from terrainctl.io.plots import automaton_png, performance_png
+
+        for v, t in tables.items():
+            name = f"performance-lift{v:g}.png"
+            performance_png(
+                t.terrains,
+                t.speeds,
+                t.performance,
+                t.optimum(),
+                out / name,
+                f"Eq. 9 at v_lift {v:g}",
+            )
+            files.append(name)
+        if len(transitions) <= DOT_LIMIT:
+            automaton_png(
+                sup.states,
+                transitions,
+                sup.initial,
+                out / "supervisor.png",
+                f"supervisor at v_lift {chosen.lift:g}",
+            )
+            files.append("supervisor.png")
+    return files, notes

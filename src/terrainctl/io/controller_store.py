@@ -1,0 +1,64 @@
+"""The files of a controller directory: controller.json, faudes .gen files, DOT, PNGs.
+
+``controller.json`` (schema ``controller``) is what ``simulate`` reads back: the terrain →
+event → state → v_down mapping, the transitions, the initial state.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from terrainctl.controller import Supervisor
+from terrainctl.errors import ConfigError, OutputError
+from terrainctl.io.dataset import validate
+from terrainctl.io.tables import atomic_path, write_bytes_atomic
+
+# a DOT drawing above this many transitions is unreadable and slow to lay out
+DOT_LIMIT = 400
+
+
+def write_generator(gen: Any, path: Path, *, dot: bool = False) -> None:
+    """faudes' own writer (``.gen`` tokens, or DOT) into a temp file, then renamed."""
+    tmp = atomic_path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        (gen.DotWrite if dot else gen.Write)(str(tmp))
+        os.replace(tmp, path)
+    except (OSError, Exception) as err:  # faudes raises plain Exception on I/O errors
+        tmp.unlink(missing_ok=True)
+        msg = f"{path}: cannot be written ({err}); choose another output directory"
+        raise OutputError(msg) from None
+
+
+def write_controller_json(doc: dict[str, Any], path: Path) -> None:
+    """Validate against the ``controller`` schema, then write atomically."""
+    validate(doc, "controller", path)
+    write_bytes_atomic((json.dumps(doc, indent=2, sort_keys=True) + "\n").encode(), path)
+
+
+def read_controller(directory: Path) -> tuple[Supervisor, dict[str, Any]]:
+    """The supervisor of ``DIR/controller.json`` and the whole document."""
+    path = directory / "controller.json"
+    try:
+        doc: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        msg = f"{path}: missing; write a controller with `terrainctl synth-controller`"
+        raise ConfigError(msg) from None
+    except (OSError, json.JSONDecodeError) as err:
+        msg = f"{path}: not a readable controller file ({err})"
+        raise ConfigError(msg) from None
+    validate(doc, "controller", path)
+    s = doc["supervisor"]
+    sup = Supervisor(
+        states=list(s["states"]),
+        speed={k: float(v) for k, v in s["states"].items()},
+        events=sorted(s["events"]),
+        target={e: v["state"] for e, v in s["events"].items()},
+        terrain_event=dict(s["terrain_event"]),
+        initial=s["initial"],
+        marked=list(s["marked"]),
+    )
+    return sup, doc
