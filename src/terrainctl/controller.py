@@ -166,13 +166,19 @@ def build_supervisor(
         else:
             msg = f"--events {events!r}: unknown (use per-class or grouped)"
             raise ConfigError(msg)
+        if target.get(event, state_of[v]) != state_of[v]:
+            msg = (
+                f"event {event!r} would lead to both {target[event]} and {state_of[v]} "
+                f"(terrain {terrain!r}); give the terrains distinct abbreviations"
+            )
+            raise ConfigError(msg)
         terrain_event[terrain] = event
         target[event] = state_of[v]
     if len(set(terrain_event.values())) < len(terrain_event) and events == "per-class":
         msg = "two terrains share an abbreviation; event names must be distinct"
         raise ConfigError(msg)
     states = [state_of[v] for v in speeds]
-    start = initial or state_of[default]
+    start = state_of[default] if initial is None else initial
     if start not in states:
         msg = f"--initial {start!r}: not a state (states: {', '.join(states)})"
         raise ConfigError(msg)

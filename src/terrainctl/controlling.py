@@ -92,7 +92,7 @@ def _trials(
         if "v_lift" not in p or "v_down" not in p:
             msg = (
                 f"{where}: recording {rid} has no v_lift / v_down in its manifest params; "
-                "add them to the manifest (params = {{ v_lift = 0.8, v_down = 0.6 }})"
+                "add them to the manifest (params = { v_lift = 0.8, v_down = 0.6 })"
             )
             raise DatasetError(msg)
         lifts.append(float(p["v_lift"]))

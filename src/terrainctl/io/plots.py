@@ -170,3 +170,20 @@ def automaton_png(
     ax.axis("off")
     ax.set_title(f"{title} (bold: initial state; all states marked)", fontsize=9)
     _save(fig, path)
+
+
+def sweep_png(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """Filtered accuracy and mean detection delay against the filter window (seed 002 Table 4)."""
+    plt = _pyplot()
+    windows = [r["window"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    ax.plot(windows, [r["filtered_accuracy"] for r in rows], marker="o", color="steelblue")
+    ax.set_xlabel("window (decisions)")
+    ax.set_ylabel("filtered accuracy", color="steelblue")
+    other = ax.twinx()
+    delays = [np.nan if r["mean_delay_s"] is None else r["mean_delay_s"] for r in rows]
+    other.plot(windows, delays, marker="s", color="darkorange")
+    other.set_ylabel("mean detection delay (s)", color="darkorange")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
