@@ -218,3 +218,49 @@ def _write(
             )
             files.append("supervisor.png")
     return files, notes
+
+
+def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], list[str]]:
+    """The hybrid robot's state chart (seed 002 Fig. 6) as ``locomotion.json`` + faudes files.
+
+    Returns the document and notes. The chart starts on wheels (``wheeled``).
+    """
+    from terrainctl.des import chart_generator, properties
+    from terrainctl.io.controller_store import write_locomotion_json
+    from terrainctl.locomotion import LocomotionChart, chart_transitions
+
+    chart = LocomotionChart()
+    transitions = chart_transitions(chart)
+    gen = chart_generator(chart.states(), list(chart.modes), transitions, "wheeled")
+    files = ["chart.gen"]
+    write_generator(gen, out / "chart.gen")
+    notes: list[str] = []
+    if len(transitions) <= DOT_LIMIT:
+        write_generator(gen, out / "chart.dot", dot=True)
+        files.append("chart.dot")
+        if plots:
+            from terrainctl.io.plots import automaton_png
+
+            automaton_png(
+                chart.states(),
+                transitions,
+                "wheeled",
+                out / "chart.png",
+                "locomotion-mode chart (events: terrain classes)",
+            )
+            files.append("chart.png")
+    doc = {
+        "terrainctl_version": __version__,
+        "modes": chart.modes,
+        "states": chart.states(),
+        "transitions": [list(t) for t in transitions],
+        "step_detection": {
+            "rows": list(chart.rows),
+            "columns": list(chart.columns),
+            "threshold": chart.threshold,
+        },
+        "checks": properties(gen),
+        "files": sorted([*files, "locomotion.json"]),
+    }
+    write_locomotion_json(doc, out / "locomotion.json")
+    return doc, notes

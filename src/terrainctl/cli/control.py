@@ -19,11 +19,11 @@ def _json_out(doc: Any) -> None:
 
 @app.command("synth-controller")
 def synth_controller(
-    source: Annotated[
-        Path,
-        typer.Argument(help="accel-trial feature table, or gait-grid captures / dataset."),
-    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Controller directory.")],
+    source: Annotated[
+        Path | None,
+        typer.Argument(help="accel-trial feature table, or gait-grid captures / dataset."),
+    ] = None,
     lift: Annotated[float, typer.Option("--lift", help="v_lift the supervisor is for.")] = 0.8,
     axis: Annotated[str, typer.Option("--axis", help="Acceleration axis of Eq. 9.")] = "z",
     events: Annotated[
@@ -40,14 +40,27 @@ def synth_controller(
         bool,
         typer.Option("--step-event", help="Model the robot's steps as an uncontrollable event."),
     ] = False,
+    chart: Annotated[
+        str | None,
+        typer.Option("--chart", help="hybrid5: the hybrid robot's locomotion-mode chart instead."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print controller.json.")] = False,
 ) -> None:
     """Eq. 9 speed per terrain, the DES supervisor (Eqs. 10-12) checked and synthesised with faudes.
 
     Writes controller.json, the faudes .gen files (supervisor, plant, spec, supcon), a DOT
-    file and PNGs of the performance curves and of the automaton.
+    file and PNGs of the performance curves and of the automaton. With --chart hybrid5:
+    the locomotion-mode state chart of seed 002 (locomotion.json, chart.gen, chart.png).
     """
     from terrainctl.controlling import synth_controller as run
+    from terrainctl.errors import ConfigError
+
+    if chart is not None:
+        _locomotion_chart(chart, output, as_json)
+        return
+    if source is None:
+        msg = "give the acceleration-grid trials (accel-trial table or captures), or --chart"
+        raise ConfigError(msg)
 
     summary = run(
         source,
@@ -108,6 +121,33 @@ def synth_controller(
     out.print(f"wrote {', '.join(summary.files)} in {output}", highlight=False)
 
 
+def _locomotion_chart(name: str, output: Path, as_json: bool) -> None:
+    from terrainctl.controlling import synth_locomotion
+    from terrainctl.errors import ConfigError
+
+    if name != "hybrid5":
+        msg = f"--chart {name!r}: unknown (hybrid5 is the one chart: seed 002 Fig. 6)"
+        raise ConfigError(msg)
+    doc, notes = synth_locomotion(output)
+    if as_json:
+        _json_out(doc)
+        return
+    table = Table(title="locomotion modes (seed 002 Fig. 6)", title_justify="left")
+    table.add_column("terrain class")
+    table.add_column("mode")
+    for terrain, mode in doc["modes"].items():
+        table.add_row(terrain, mode)
+    out.print(table)
+    out.print(
+        "faudes: chart "
+        + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in doc["checks"].items()),
+        highlight=False,
+    )
+    for note in notes:
+        out.print(f"[yellow]{note}[/yellow]")
+    out.print(f"wrote {', '.join(doc['files'])} in {output}", highlight=False)
+
+
 def parse_windows(text: str | None, kind: str) -> list[int] | None:
     """``"1..25"`` → [1, 3, ..., 25] for the vote filter (odd sizes only), all sizes otherwise."""
     from terrainctl.errors import ConfigError
@@ -131,7 +171,9 @@ def simulate(
     controller: Annotated[
         Path, typer.Option("--controller", help="Directory written by synth-controller.")
     ],
-    route: Annotated[Path, typer.Option("--route", help="ROUTE.toml: terrain segments.")],
+    route: Annotated[
+        Path | None, typer.Option("--route", help="ROUTE.toml: terrain segments.")
+    ] = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Model file (with --features).")
     ] = None,
@@ -158,6 +200,10 @@ def simulate(
     trials: Annotated[
         Path | None, typer.Option("--trials", help="Gait-grid captures: distance vs fixed gaits.")
     ] = None,
+    captures: Annotated[
+        Path | None,
+        typer.Option("--captures", help="Captures with the route recording (locomotion chart)."),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed of the drawn stream.")] = 0,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Timeline Parquet to write.")
@@ -165,14 +211,46 @@ def simulate(
     plot: Annotated[Path | None, typer.Option("--plot", help="PNG of the --sweep-window.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
-    """Replay a route: classifier stream → temporal filter → supervisor → gait speed."""
+    """Replay a route: classifier stream → temporal filter → supervisor → gait speed.
+
+    With a locomotion chart (synth-controller --chart hybrid5) the route is the recorded
+    one in --captures, classified frame by frame by --model on --features.
+    """
+    from terrainctl.errors import ConfigError
+    from terrainctl.io.controller_store import read_locomotion
     from terrainctl.simulating import simulate as run
 
+    chart = read_locomotion(controller)
+    if chart is not None:
+        if model is None or not features or captures is None:
+            msg = (
+                "a locomotion chart replays a recorded route: give --model, --features, --captures"
+            )
+            raise ConfigError(msg)
+        _locomotion_replay(
+            chart, model, features, captures, filter_kind, window, rate, stickiness, as_json
+        )
+        return
+    if route is None:
+        msg = "--route ROUTE.toml is needed with a gait-speed controller"
+        raise ConfigError(msg)
     windows = parse_windows(sweep_window, filter_kind)
-    result = run(controller, route, model=model, features=features, probs=probs,
-                 confusion=confusion, kind=filter_kind, window=window, rate_hz=rate,
-                 stickiness=stickiness, seed=seed, windows=windows, trials=trials,
-                 timeline=output)  # fmt: skip
+    result = run(
+        controller,
+        route,
+        model=model,
+        features=features,
+        probs=probs,
+        confusion=confusion,
+        kind=filter_kind,
+        window=window,
+        rate_hz=rate,
+        stickiness=stickiness,
+        seed=seed,
+        windows=windows,
+        trials=trials,
+        timeline=output,
+    )
     if plot is not None and result.get("sweep"):
         from terrainctl.io.plots import sweep_png
 
@@ -236,3 +314,59 @@ def simulate(
         out.print(dist)
     if output is not None:
         out.print(f"wrote {output}")
+
+
+def _locomotion_replay(
+    chart: Any,
+    model: Path,
+    features: list[Path],
+    captures: Path,
+    kind: str,
+    window: int,
+    rate: float,
+    stickiness: float,
+    as_json: bool,
+) -> None:
+    from terrainctl.locomotion_replay import replay_route_recording
+
+    result = replay_route_recording(
+        chart,
+        model,
+        features,
+        captures,
+        kind=kind,
+        window=window,
+        rate_hz=rate,
+        stickiness=stickiness,
+    )
+    if as_json:
+        _json_out(result)
+        return
+    table = Table(
+        title=f"locomotion over the recorded route ({kind} filter, window {window})",
+        title_justify="left",
+    )
+    columns = (
+        "recording",
+        "frames",
+        "raw acc",
+        "filtered acc",
+        "false locomotion",
+        "hand-overs",
+        "transitions",
+        "step edges / stair frames",
+    )
+    for column in columns:
+        table.add_column(column, justify="left" if column == "recording" else "right")
+    for r in result["routes"]:
+        table.add_row(
+            r["recording"],
+            str(r["frames"]),
+            f"{r['raw_accuracy']:.3f}",
+            f"{r['filtered_accuracy']:.3f}",
+            f"{r['false_locomotion_frames']} frames / {r['false_locomotion_episodes']}",
+            f"{r['manual_handovers']} ({r['handovers_on_nontraversable']} justified)",
+            str(r["transitions"]),
+            f"{r['step_edges_seen']} / {r['stair_mode_frames']}",
+        )
+    out.print(table)

@@ -15,6 +15,7 @@ from terrainctl.controller import Supervisor
 from terrainctl.errors import ConfigError, OutputError
 from terrainctl.io.dataset import validate
 from terrainctl.io.tables import atomic_path, write_bytes_atomic
+from terrainctl.locomotion import LocomotionChart
 
 # a DOT drawing above this many transitions is unreadable and slow to lay out
 DOT_LIMIT = 400
@@ -62,3 +63,26 @@ def read_controller(directory: Path) -> tuple[Supervisor, dict[str, Any]]:
         marked=list(s["marked"]),
     )
     return sup, doc
+
+
+def write_locomotion_json(doc: dict[str, Any], path: Path) -> None:
+    """Validate against the ``locomotion`` schema, then write atomically."""
+    validate(doc, "locomotion", path)
+    write_bytes_atomic((json.dumps(doc, indent=2, sort_keys=True) + "\n").encode(), path)
+
+
+def read_locomotion(directory: Path) -> LocomotionChart | None:
+    """The chart of ``DIR/locomotion.json``, or ``None`` when the directory has none."""
+    path = directory / "locomotion.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as err:
+        msg = f"{path}: not a readable locomotion chart ({err})"
+        raise ConfigError(msg) from None
+    validate(doc, "locomotion", path)
+    step = doc["step_detection"]
+    return LocomotionChart(
+        dict(doc["modes"]), tuple(step["rows"]), tuple(step["columns"]), float(step["threshold"])
+    )

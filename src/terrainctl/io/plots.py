@@ -151,8 +151,8 @@ def automaton_png(
             arrowprops={
                 "arrowstyle": "-|>",
                 "color": "steelblue",
-                "shrinkA": 18,
-                "shrinkB": 18,
+                "shrinkA": 24,
+                "shrinkB": 24,
                 "connectionstyle": "arc3,rad=0.15",
             },
         )
@@ -160,10 +160,21 @@ def automaton_png(
         nx, ny = (ay2 - ay1) * 0.12, -(ax2 - ax1) * 0.12  # the side arc3 bends towards
         ax.text(mx + nx, my + ny, text, fontsize=7, ha="center", va="center", color="steelblue")
     for state, (x, y) in pos.items():
-        ax.add_patch(
-            plt.Circle((x, y), 0.14, color="white", ec="black", lw=2.5 if state == initial else 1.2)
+        ax.text(
+            x,
+            y,
+            state,
+            ha="center",
+            va="center",
+            fontsize=9,
+            zorder=3,
+            bbox={
+                "boxstyle": "round,pad=0.5",
+                "fc": "white",
+                "ec": "black",
+                "lw": 2.5 if state == initial else 1.2,
+            },
         )
-        ax.text(x, y, state, ha="center", va="center", fontsize=9)
     ax.set_xlim(-1.8, 1.8)
     ax.set_ylim(-1.8, 1.8)
     ax.set_aspect("equal")
