@@ -1,0 +1,159 @@
+"""The hybrid robot's locomotion chart: transitions, hand-overs, false locomotion, step edges."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from terrainctl.des import chart_generator, properties
+from terrainctl.errors import ConfigError
+from terrainctl.locomotion import (
+    LocomotionChart,
+    chart_transitions,
+    locomotion_summary,
+    next_state,
+    row_sum_step,
+    run_chart,
+)
+from terrainctl.locomotion_replay import parse_segments
+
+from .learn_tables import invoke
+
+CHART = LocomotionChart()
+
+
+def test_wheel_leg_changes_pass_through_the_transitional_controllers() -> None:
+    decisions = ["level_ground", "uneven", "uneven", "level_ground", "stair_up", "stair_up"]
+    assert run_chart(CHART, decisions) == [
+        "wheeled",
+        "wheels_to_legs",
+        "legged",
+        "legs_to_wheels",
+        "stair_ascent",
+        "stair_ascent",
+    ]
+    # stairs are wheel-based: from legged they need legs_to_wheels first
+    assert next_state(CHART, "legged", "stair_down") == "legs_to_wheels"
+    assert next_state(CHART, "legs_to_wheels", "stair_down") == "stair_descent"
+    # a transitional controller whose decision flips back turns round
+    assert next_state(CHART, "wheels_to_legs", "level_ground") == "legs_to_wheels"
+    # stopping needs no reconfiguration
+    assert next_state(CHART, "legged", "nontraversable") == "stop"
+
+
+def test_the_chart_is_a_deterministic_trim_automaton() -> None:
+    transitions = chart_transitions(CHART)
+    assert len(transitions) == 7 * 5  # 5 modes + 2 transitional states, 5 class events
+    gen = chart_generator(CHART.states(), list(CHART.modes), transitions, "wheeled")
+    assert properties(gen) == {
+        "deterministic": True,
+        "accessible": True,
+        "coaccessible": True,
+        "trim": True,
+        "nonblocking": True,
+    }
+
+
+def test_false_locomotion_and_handovers_counted_by_hand() -> None:
+    truth = ["level_ground"] * 3 + ["nontraversable"] * 3 + ["uneven"] * 3
+    # decided: one frame late into stop; a false stop on level ground before that
+    states = [
+        "wheeled",
+        "stop",
+        "wheeled",
+        "wheeled",
+        "stop",
+        "stop",
+        "wheels_to_legs",
+        "legged",
+        "legged",
+    ]
+    s = locomotion_summary(CHART, truth, states, rate_hz=2.0)
+    # wrong non-transitional frames: index 1 (stop on level ground), 3 (wheeled on nontraversable)
+    assert s["false_locomotion_frames"] == 2 and s["false_locomotion_s"] == 1.0
+    assert s["false_locomotion_episodes"] == 2
+    assert s["manual_handovers"] == 2 and s["handovers_on_nontraversable"] == 1
+    assert s["transitions"] == 1
+
+
+def test_unknown_class_is_refused() -> None:
+    with pytest.raises(ConfigError, match="ice"):
+        run_chart(CHART, ["level_ground", "ice"])
+
+
+def test_row_sum_step_sees_a_depth_edge_and_not_a_smooth_floor() -> None:
+    rows = np.linspace(1.5, 0.5, 48, dtype=np.float32)[:, None]  # the floor nears row by row
+    floor = np.repeat(rows, 64, axis=1)
+    # largest relative jump between neighbouring rows: about 0.021/0.52 = 4 % < 8 %
+    assert not row_sum_step(floor, CHART)
+    stair = floor.copy()
+    stair[36:] += 0.3  # a step down 3/4 down the image: 0.3 m deeper below row 36
+    assert row_sum_step(stair, CHART)
+    blind = np.full((48, 64), np.nan, dtype=np.float32)
+    assert not row_sum_step(blind, CHART)
+
+
+def test_segments_parse() -> None:
+    assert parse_segments("stair_down:0-10,level_ground:10-20", "x") == [
+        ("stair_down", 0, 10),
+        ("level_ground", 10, 20),
+    ]
+    with pytest.raises(Exception, match="class:first-end"):
+        parse_segments("stair_down:0", "x")
+
+
+def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
+    """synth-dataset → ingest → features → train → chart → simulate on the recorded route.
+
+    The numbers are golden for seed 0 at small scale (the world and the fit are
+    deterministic); the hand-over count also follows from the route itself: three
+    Nontraversable segments, each entered once when the filter is right.
+    """
+    logs, cap, feat = tmp_path / "logs", tmp_path / "cap", tmp_path / "feat"
+    for args in (
+        ("synth-dataset", logs, "--preset", "hybrid5"),
+        ("ingest", logs, "-o", cap),
+        ("features", cap, "-o", feat, "--extractor", "depth-quadtree"),
+        (
+            "train",
+            feat / "depth-quadtree.parquet",
+            "-o",
+            tmp_path / "m.skops",
+            "--model",
+            "svm-linear",
+            "--cv",
+            "split",
+        ),
+        ("synth-controller", "--chart", "hybrid5", "-o", tmp_path / "chart"),
+    ):
+        code, _, message = invoke(*args)
+        assert code == 0, message
+    code, stdout, message = invoke(
+        "simulate",
+        "--controller",
+        tmp_path / "chart",
+        "--model",
+        tmp_path / "m.skops",
+        "--features",
+        feat / "depth-quadtree.parquet",
+        "--captures",
+        cap,
+        "--window",
+        "3",
+        "--json",
+    )
+    assert code == 0, message
+    (route,) = json.loads(stdout)["routes"]
+    assert route["frames"] == 90
+    assert route["manual_handovers"] == route["handovers_on_nontraversable"] == 3
+    assert route["raw_accuracy"] == pytest.approx(80 / 90)
+    assert route["filtered_accuracy"] == pytest.approx(72 / 90)
+    assert route["false_locomotion_frames"] == 18
+    assert (route["step_edges_seen"], route["stair_mode_frames"]) == (9, 10)
+    code, _, message = invoke(
+        "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops"
+    )
+    assert code == 2 and "--captures" in message
