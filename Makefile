@@ -18,7 +18,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 ## demo: the fixture dataset and every simulated world through every stage that exists, then
-## train / evaluate / fuse: seed 000 Tables 1-4 (walas12, paper counts) and seed 002 Table 2
+## train / evaluate / fuse: seed 000 Tables 1-4 (walas12, paper counts) and seed 002 Table 2,
+## then synth-controller / simulate: the gait supervisor, a route, the locomotion chart
 demo: $(STAMP)
 	$(BIN)/terrainctl ingest fixtures/dataset -o demo-out/fixtures/captures --force
 	for preset in $(PRESETS); do \
@@ -30,6 +31,7 @@ demo: $(STAMP)
 	    || exit 1; \
 	done
 	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(BIN)/terrainctl PYTHON=$(BIN)/python demo/learn.sh
+	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(BIN)/terrainctl demo/control.sh
 
 ## test: lint, type-check, and run every test (the real-file corpus too when ../shared/realbags exists)
 test: $(STAMP) lint

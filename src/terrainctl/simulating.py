@@ -106,6 +106,10 @@ def classifier_from_report(path: Path) -> Classifier:
         raise ConfigError(msg) from None
     validate(doc, "report", path)
     confusion = np.asarray(doc["confusion"], dtype=np.int64)
+    k = len(doc["classes"])
+    if confusion.shape != (k, k):
+        msg = f"--confusion {path}: confusion is {confusion.shape}, not {k} x {k} for its classes"
+        raise DatasetError(msg)
     return Classifier(list(doc["classes"]), confusion_pools(confusion), confusion, doc["source"])
 
 

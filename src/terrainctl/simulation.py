@@ -154,7 +154,7 @@ def detection_delays(truth: IntArray, decided: IntArray) -> list[Change]:
     within the segment). A route's first segment is not a change."""
     changes = []
     starts = np.flatnonzero(np.diff(truth) != 0) + 1
-    ends = [*starts[1:], len(truth)]
+    ends = [*starts[1:], len(truth)] if starts.size else []
     for start, end in zip(starts, ends, strict=True):
         hits = np.flatnonzero(decided[start:end] == truth[start])
         changes.append(

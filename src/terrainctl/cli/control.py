@@ -163,7 +163,11 @@ def parse_windows(text: str | None, kind: str) -> list[int] | None:
     if a < 1 or b < a:
         msg = f"--sweep-window {text!r}: need 1 <= A <= B"
         raise ConfigError(msg)
-    return [n for n in range(a, b + 1) if kind != "vote" or n % 2 == 1]
+    windows = [n for n in range(a, b + 1) if kind != "vote" or n % 2 == 1]
+    if not windows:
+        msg = f"--sweep-window {text!r}: no odd window in that range for the vote filter"
+        raise ConfigError(msg)
+    return windows
 
 
 @app.command()
@@ -235,6 +239,9 @@ def simulate(
         msg = "--route ROUTE.toml is needed with a gait-speed controller"
         raise ConfigError(msg)
     windows = parse_windows(sweep_window, filter_kind)
+    if plot is not None and windows is None:
+        msg = "--plot draws the --sweep-window; give one (e.g. --sweep-window 1..25)"
+        raise ConfigError(msg)
     result = run(
         controller,
         route,
