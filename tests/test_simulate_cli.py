@@ -296,7 +296,16 @@ def test_timeline_parquet(setup: dict[str, Path], tmp_path: Path) -> None:
     result = simulate(setup, "--window", "3", "-o", path)
     assert result["timeline"] == str(path)
     table = pq.read_table(path)
-    assert table.column_names == ["t_ns", "segment", "true", "raw", "filtered", "state", "v_down"]
+    assert table.column_names == [
+        "t_ns",
+        "segment",
+        "true",
+        "raw",
+        "filtered",
+        "state",
+        "v_down",
+        "setting",
+    ]
     assert table.num_rows == 30
     assert table.schema.field("t_ns").type == pa.int64()
     t = table["t_ns"].to_pylist()

@@ -99,8 +99,10 @@ def speed_tables(
     return tables
 
 
-def state_name(speed: float) -> str:
-    """0.8 → ``V08`` (the seed's state names); 0.75 → ``V075``."""
+def state_name(speed: float | str) -> str:
+    """0.8 → ``V08`` (the seed's state names); 0.75 → ``V075``; a gait name stays itself."""
+    if isinstance(speed, str):
+        return speed
     tenths = speed * 10
     if abs(tenths - round(tenths)) < 1e-9:
         return f"V{round(tenths):02d}"
@@ -111,13 +113,14 @@ def state_name(speed: float) -> str:
 class Supervisor:
     """S = (X, E, f, x0, Xm) of seed 000 Eqs. 10–12.
 
-    ``states`` are the distinct optimal speeds (``V08``…), ``events`` name terrain classes
-    (or groups of them); ``f`` sends every state on an event to that event's speed state.
-    ``terrain_event`` maps each terrain to the event it raises.
+    ``states`` are the distinct optimal settings — v_down speeds (``V08``…), or gait names
+    when the controller minimises energy — ``events`` name terrain classes (or groups of
+    them); ``f`` sends every state on an event to that event's state. ``speed`` maps a
+    state to its setting; ``terrain_event`` maps each terrain to the event it raises.
     """
 
     states: list[str]
-    speed: dict[str, float]
+    speed: dict[str, float | str]
     events: list[str]
     target: dict[str, str]
     terrain_event: dict[str, str]
@@ -134,13 +137,13 @@ class Supervisor:
 
 
 def build_supervisor(
-    optimum: dict[str, float],
+    optimum: dict[str, float] | dict[str, str],
     *,
     events: str = "per-class",
     abbrev: dict[str, str] | None = None,
     initial: str | None = None,
 ) -> Supervisor:
-    """The supervisor of an optimum table (terrain → v_down).
+    """The supervisor of an optimum table (terrain → v_down, or terrain → gait name).
 
     ``events="per-class"``: one event per terrain (its abbreviation when known).
     ``"grouped"``: one event per terrain whose speed differs from the default group (the
@@ -151,9 +154,11 @@ def build_supervisor(
         msg = "no terrains in the speed table"
         raise ConfigError(msg)
     names = abbrev or {}
-    speeds = sorted(set(optimum.values()), reverse=True)
-    counts = {v: sum(1 for s in optimum.values() if s == v) for v in speeds}
-    default = max(speeds, key=lambda v: (counts[v], v))
+    settings: list[Any] = list(optimum.values())
+    # fastest speed first; gait names in name order
+    speeds = sorted(set(settings), reverse=not isinstance(settings[0], str))
+    counts = {v: settings.count(v) for v in speeds}
+    default = max(speeds, key=lambda v: (counts[v], -speeds.index(v)))
     state_of = {v: state_name(v) for v in speeds}
     terrain_event: dict[str, str] = {}
     target: dict[str, str] = {}

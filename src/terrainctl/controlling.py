@@ -9,7 +9,6 @@ and synthesises it with libFAUDES.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,26 +45,13 @@ class ControllerSummary:
     notes: list[str]
 
 
-def _captures_for(table_path: Path, captures: Path | None) -> Path:
-    if captures is not None:
-        return captures
-    for guess in (table_path.parent / ".captures", table_path.parent.parent / "captures"):
-        if (guess / "recordings.parquet").is_file():
-            return guess
-    msg = (
-        f"{table_path}: the trials' v_lift / v_down are in the captures' manifest params; "
-        "pass --captures CAPTURES_DIR"
-    )
-    raise ConfigError(msg)
-
-
 def load_trials(source: Path, *, axis: str, captures: Path | None, cache: Path) -> Trials:
     """Trials from an accel-trial table (+ captures) or from captures / a raw dataset."""
-    from terrainctl.io.capture_reader import read_recordings
+    from terrainctl.io.capture_reader import find_captures, recording_params
 
     if source.is_file():
         table = read_feature_table(source)
-        captures = _captures_for(source, captures)
+        captures = find_captures(source, captures, "the trials' v_lift / v_down")
     else:
         from terrainctl.featurize import ensure_captures, extract_features
 
@@ -75,8 +61,7 @@ def load_trials(source: Path, *, axis: str, captures: Path | None, cache: Path) 
     if table.sources[0].extractor != "accel-trial":
         msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
         raise DatasetError(msg)
-    params = {r["recording_id"]: json.loads(r["params"] or "{}") for r in read_recordings(captures)}
-    return _trials(table, params, axis, source)
+    return _trials(table, recording_params(captures), axis, source)
 
 
 def _trials(
@@ -136,6 +121,7 @@ def synth_controller(
         "lift": float(chosen.lift),
         "axis": axis,
         "events": events,
+        "performance": "vibration",
         "normalisation": NORMALISATION,
         "speed_tables": {
             f"{v:g}": {
@@ -146,20 +132,7 @@ def synth_controller(
             for v, t in tables.items()
         },
         "optimum": optimum,
-        "supervisor": {
-            "states": sup.speed,
-            "events": {
-                e: {
-                    "state": sup.target[e],
-                    "terrains": sorted(t for t, ev in sup.terrain_event.items() if ev == e),
-                }
-                for e in sup.events
-            },
-            "terrain_event": sup.terrain_event,
-            "transitions": [list(t) for t in sup.transitions()],
-            "initial": sup.initial,
-            "marked": sup.marked,
-        },
+        "supervisor": _supervisor_doc(sup),
         "checks": synthesis.checks | {"step_event_modelled": step_event},
         "explanation": synthesis.explanation,
         "files": listed,
@@ -171,7 +144,7 @@ def synth_controller(
 def _write(
     out: Path,
     tables: dict[float, SpeedTable],
-    chosen: SpeedTable,
+    chosen: SpeedTable | None,
     sup: Supervisor,
     synthesis: Synthesis,
     plots: bool,
@@ -214,10 +187,57 @@ def _write(
                 transitions,
                 sup.initial,
                 out / "supervisor.png",
-                f"supervisor at v_lift {chosen.lift:g}",
+                f"supervisor at v_lift {chosen.lift:g}" if chosen else "supervisor (least J/cm)",
             )
             files.append("supervisor.png")
     return files, notes
+
+
+def synth_energy_controller(
+    energy: Path, out: Path, *, events: str = "per-class", initial: str | None = None
+) -> ControllerSummary:
+    """The supervisor that walks each terrain in its cheapest gait (least J/cm, seed 001
+    Table V): states are gaits, events terrains; checked and synthesised like the speed one."""
+    from terrainctl.energizing import read_energy_choice
+
+    choice = read_energy_choice(energy)
+    sup = build_supervisor(choice, events=events, initial=initial)
+    synthesis = synthesise(sup)
+    files, notes = _write(out, {}, None, sup, synthesis, plots=True)
+    listed = sorted([*files, "controller.json"])
+    doc = {
+        "terrainctl_version": __version__,
+        "lift": None,
+        "axis": None,
+        "events": events,
+        "performance": "energy",
+        "normalisation": "none: the gait of least J/cm per terrain",
+        "speed_tables": {},
+        "optimum": choice,
+        "supervisor": _supervisor_doc(sup),
+        "checks": synthesis.checks | {"step_event_modelled": False},
+        "explanation": synthesis.explanation,
+        "files": listed,
+    }
+    write_controller_json(doc, out / "controller.json")
+    return ControllerSummary(out, {}, sup, synthesis, listed, notes)
+
+
+def _supervisor_doc(sup: Supervisor) -> dict[str, Any]:
+    return {
+        "states": sup.speed,
+        "events": {
+            e: {
+                "state": sup.target[e],
+                "terrains": sorted(t for t, ev in sup.terrain_event.items() if ev == e),
+            }
+            for e in sup.events
+        },
+        "terrain_event": sup.terrain_event,
+        "transitions": [list(t) for t in sup.transitions()],
+        "initial": sup.initial,
+        "marked": sup.marked,
+    }
 
 
 def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], list[str]]:

@@ -63,9 +63,16 @@ def _check_card(card: dict[str, Any], table: FeatureTable, model: Path) -> None:
         raise ModelError(msg)
 
 
-def predict_probs(model_path: Path, sources: list[Path]) -> ProbTable:
-    """Probabilities of a model on feature tables (or a features folder / dataset)."""
+def predict_probs(
+    model_path: Path, sources: list[Path], *, captures: Path | None = None, relabel: bool = True
+) -> ProbTable:
+    """Probabilities of a model on feature tables (or a features folder / dataset).
+
+    A model trained ``--label-with KEY`` gets its labels rebuilt the same way (from the
+    captures' params) unless ``relabel`` is off (``--collapse`` scores terrain only).
+    """
     from terrainctl.training import load_sources
+    from terrainctl.training import relabel as with_params
 
     model, card = load_model(model_path)
     extractors = [t["extractor"] for t in card["features"]["tables"]]
@@ -74,6 +81,9 @@ def predict_probs(model_path: Path, sources: list[Path]) -> ProbTable:
         sources, extractors=extractors, params=params, cache=model_path.parent / ".terrainctl-cache"
     )
     _check_card(card, table, model_path)
+    if card.get("label_with") and relabel:
+        cache = model_path.parent / ".terrainctl-cache"
+        table = with_params(table, card["label_with"], captures, sources[0], cache)
     if (problem := find_nan(table)) is not None:
         msg = f"{problem}; drop those samples or fix the extractor's input"
         raise DatasetError(msg)
@@ -116,6 +126,9 @@ def evaluate(
     max_drop: float = 0.0,
     probs_out: Path | None = None,
     plot: Path | None = None,
+    cycles: int = 1,
+    collapse: bool = False,
+    captures: Path | None = None,
 ) -> Evaluation:
     """Score a model (``MODEL.skops FEATURES...``) or a probability table (``PROBS``)."""
     if not sources:
@@ -130,13 +143,18 @@ def evaluate(
         if len(sources) < 2:
             msg = f"{model_path}: give the feature table(s) to evaluate it on after the model"
             raise ConfigError(msg)
-        probs = predict_probs(model_path, sources[1:])
+        probs = predict_probs(model_path, sources[1:], captures=captures, relabel=not collapse)
     elif len(sources) == 1:
         probs = read_probs(sources[0])
     else:
         msg = "several probability tables: combine them with `terrainctl fuse` first"
         raise ConfigError(msg)
     probs, chosen = select_split(probs, split)
+    if collapse:
+        probs = collapse_classes(probs)
+    cycles_left = 0
+    if cycles > 1:
+        probs, cycles_left = multi_cycle(probs, cycles)
     labels = probs.labels()
     if labels is None:
         msg = f"{probs.path}: samples without a label cannot be scored (label them in the manifest)"
@@ -160,6 +178,8 @@ def evaluate(
         **scores,
         "ece": expected_calibration_error(probs.P, y),
         "pairing": probs.provenance.get("pairing"),
+        "cycles": cycles,
+        "cycles_dropped": cycles_left,
     }
     failures = _gate(report, minimums or {})
     report["baseline"] = None
@@ -179,6 +199,53 @@ def evaluate(
         title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
         confusion_png(report["confusion"], probs.classes, plot, title)
     return Evaluation(report, probs, failures)
+
+
+def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:
+    """One decision per k consecutive samples of a recording: their product (log space).
+
+    For the HMM meta-classifier (probabilities ∝ likelihoods) this is the sum of the k
+    cycles' log-likelihoods, seed 001's multi-cycle decision. Returns the table of windows
+    and how many trailing samples no full window held.
+    """
+    from terrainctl.fusion import combine, consecutive_windows
+
+    if "recording_id" not in probs.keys or "t_start_ns" not in probs.keys:
+        msg = (
+            f"{probs.path}: --cycles needs recording_id and t_start_ns to find consecutive samples"
+        )
+        raise DatasetError(msg)
+    windows, left = consecutive_windows(probs.keys["recording_id"], probs.keys["t_start_ns"], k)
+    if len(windows) == 0:
+        msg = f"--cycles {k}: no recording has {k} consecutive samples in this split"
+        raise ConfigError(msg)
+    labels = probs.keys.get("label")
+    if labels is not None and any(len(set(labels[w].tolist())) > 1 for w in windows):
+        msg = f"--cycles {k}: a window spans two labels within one recording"
+        raise DatasetError(msg)
+    fused = combine(np.transpose(probs.P[windows], (1, 0, 2)), "product")
+    keys = {name: values[windows[:, 0]] for name, values in probs.keys.items()}
+    if "t_end_ns" in probs.keys:
+        keys["t_end_ns"] = probs.keys["t_end_ns"][windows[:, -1]]
+    provenance = probs.provenance | {"cycles": k}
+    return ProbTable(fused, probs.classes, keys, probs.source, provenance, probs.path), left
+
+
+def collapse_classes(probs: ProbTable) -> ProbTable:
+    """``terrain/gait`` classes (a ``--label-with`` model) summed back to ``terrain``."""
+    heads = [c.split("/", 1)[0] for c in probs.classes]
+    merged = sorted(set(heads))
+    P = np.zeros((len(probs), len(merged)))  # noqa: N806
+    for k, head in enumerate(heads):
+        P[:, merged.index(head)] += probs.P[:, k]
+    keys = dict(probs.keys)
+    if "label" in keys:
+        keys["label"] = np.array(
+            [None if v is None else str(v).split("/", 1)[0] for v in keys["label"]], dtype=object
+        )
+    return ProbTable(
+        P, merged, keys, probs.source, probs.provenance | {"collapsed": True}, probs.path
+    )
 
 
 def _gate(report: dict[str, Any], minimums: dict[str, float | None]) -> list[str]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -275,3 +276,24 @@ __all__ = [
     "decide",
     "modality_subsets",
 ]
+
+
+def consecutive_windows(
+    recordings: Sequence[str] | NDArray[Any], times_ns: NDArray[np.int64], k: int
+) -> tuple[NDArray[np.intp], int]:
+    """Non-overlapping runs of ``k`` consecutive samples of one recording: (m, k) row
+    indices in time order, and how many trailing samples no full window held."""
+    if k < 1:
+        msg = f"--cycles {k}: must be at least 1"
+        raise ConfigError(msg)
+    recs = np.asarray(recordings, dtype=object)
+    windows: list[NDArray[np.intp]] = []
+    left = 0
+    for rec in dict.fromkeys(recs.tolist()):
+        rows = np.flatnonzero(recs == rec)
+        rows = rows[np.argsort(times_ns[rows], kind="stable")]
+        full = len(rows) // k * k
+        windows += list(rows[:full].reshape(-1, k))
+        left += len(rows) - full
+    shaped = np.array(windows, dtype=np.intp).reshape(-1, k)
+    return shaped, left

@@ -69,6 +69,12 @@ def _mlp(hidden: int) -> Callable[[int], Any]:
     return make
 
 
+def _hmm_meta(seed: int) -> Any:
+    from terrainctl.hmm_meta import HMMMetaClassifier
+
+    return HMMMetaClassifier(random_state=seed)
+
+
 def _linear_svc(seed: int) -> Any:
     from sklearn.svm import LinearSVC
 
@@ -146,6 +152,11 @@ MODELS: dict[str, ModelSpec] = {
         ModelSpec("logistic", "logistic regression: the LogDA of seed 001", _logistic),
         ModelSpec("mlp-10", "neural network, one hidden layer of 10 units (seed 001)", _mlp(10)),
         ModelSpec("mlp-15", "neural network, one hidden layer of 15 units (seed 001)", _mlp(15)),
+        ModelSpec(
+            "hmm-meta",
+            "segment QDAs + one HMM per class over their decisions (seed 001; bounce fft_seg)",
+            _hmm_meta,
+        ),
     )
 }
 
@@ -404,3 +415,61 @@ def fit_model(
         probability,
         time.perf_counter() - start,
     )
+
+
+def repeated_splits(
+    spec: ModelSpec,
+    params: dict[str, Any],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    *,
+    scaler: str,
+    protocol: str,
+    repeats: int,
+    test_size: float,
+    seed: int,
+    on_split: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Mean classification rate over ``repeats`` random train/test splits (seed 001's
+    protocol: 50 splits), in total and per class, with ``params`` fixed.
+
+    ``grouped`` holds whole groups out (GroupShuffleSplit); ``stratified`` splits samples
+    at random within classes (StratifiedShuffleSplit), as the seed did.
+    """
+    from sklearn.base import clone
+    from sklearn.metrics import recall_score
+    from sklearn.model_selection import GroupShuffleSplit, StratifiedShuffleSplit
+
+    if repeats < 1 or not 0 < test_size < 1:
+        msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"
+        raise ConfigError(msg)
+    base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
+    classes = sorted(set(y.tolist()))
+    if protocol == "grouped":
+        splits = GroupShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
+        pairs = splits.split(features, y, groups)
+    else:
+        splits = StratifiedShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
+        pairs = splits.split(features, y)
+    totals, per_class = [], []
+    for i, (train, test) in enumerate(pairs):
+        with _quiet_fit():
+            model = clone(base).fit(features[train], y[train])
+        predicted = model.predict(features[test])
+        totals.append(float(np.mean(predicted == y[test])))
+        present = [c for c in classes if (y[test] == c).any()]
+        recalls = recall_score(y[test], predicted, labels=present, average=None, zero_division=0.0)
+        row = dict.fromkeys(classes, np.nan) | dict(zip(present, recalls, strict=True))
+        per_class.append([row[c] for c in classes])
+        if on_split is not None:
+            on_split(i + 1, repeats)
+    rates = np.nanmean(np.array(per_class, dtype=float), axis=0)
+    return {
+        "repeats": repeats,
+        "protocol": protocol,
+        "test_size": test_size,
+        "total": float(np.mean(totals)),
+        "total_std": float(np.std(totals)),
+        "per_class": {c: float(r) for c, r in zip(classes, rates, strict=True)},
+    }

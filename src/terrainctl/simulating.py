@@ -286,7 +286,13 @@ def distance_table(
             raise DatasetError(msg)
         walked = 0.0
         for state in r.states[start : start + n]:
-            v = round(sup.speed[state], 6)
+            setting = sup.speed[state]
+            if isinstance(setting, str):
+                msg = (
+                    "--trials: the distance table needs a v_down (speed) controller, not a gait one"
+                )
+                raise ConfigError(msg)
+            v = round(setting, 6)
             if v not in options:
                 msg = f"--trials: no trial of {terrain!r} at v_down {v:g} (the supervisor uses it)"
                 raise DatasetError(msg)
@@ -312,8 +318,13 @@ def distance_table(
     return rows
 
 
+def _speed_or_none(setting: float | str) -> float | None:
+    return None if isinstance(setting, str) else float(setting)
+
+
 def write_timeline(r: Replay, route: Route, clf: Classifier, sup: Supervisor, path: Path) -> None:
-    """t (ns from the start), segment, true / raw / filtered class, state, v_down."""
+    """t (ns from the start), segment, true / raw / filtered class, state, v_down (null
+    for a gait controller) and the state's setting as text."""
     names = np.asarray(clf.classes, dtype=object)
     segment = np.repeat(np.arange(len(route.samples)), route.samples)
     t_ns = np.round(np.arange(len(r.truth)) * 1e9 / route.rate_hz).astype(np.int64)
@@ -325,7 +336,8 @@ def write_timeline(r: Replay, route: Route, clf: Classifier, sup: Supervisor, pa
             "raw": pa.array(names[r.raw].tolist(), pa.string()),
             "filtered": pa.array(names[r.filtered].tolist(), pa.string()),
             "state": pa.array(r.states, pa.string()),
-            "v_down": pa.array([sup.speed[s] for s in r.states], pa.float64()),
+            "v_down": pa.array([_speed_or_none(sup.speed[s]) for s in r.states], pa.float64()),
+            "setting": pa.array([str(sup.speed[s]) for s in r.states], pa.string()),
         }
     )
     write_table_atomic(table, path)

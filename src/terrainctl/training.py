@@ -29,7 +29,7 @@ from terrainctl.io.feature_tables import (
 )
 from terrainctl.io.model_store import save_model
 from terrainctl.metrics import score
-from terrainctl.models import fit_model, groups_per_class, model_spec
+from terrainctl.models import fit_model, groups_per_class, model_spec, repeated_splits
 
 
 @dataclass
@@ -90,6 +90,27 @@ def _from_directory(
     return [read_feature_table(s.path) for s in summaries]
 
 
+def relabel(
+    table: FeatureTable, key: str, captures: Path | None, source: Path, cache: Path
+) -> FeatureTable:
+    """Labels ``<label>/<params[key]>`` from each recording's manifest params."""
+    from terrainctl.io.capture_reader import find_captures, recording_params
+
+    if captures is None and (cache / ".captures" / "recordings.parquet").is_file():
+        captures = cache / ".captures"
+    where = find_captures(source, captures, f"the {key!r} of each recording")
+    params = recording_params(where)
+    labels = []
+    for rid, label in zip(table.keys["recording_id"], table.keys["label"], strict=True):
+        value = params.get(rid, {}).get(key)
+        if value is None:
+            msg = f"recording {rid}: no {key!r} in its manifest params (--label-with {key})"
+            raise DatasetError(msg)
+        labels.append(f"{label}/{value}")
+    keys = table.keys | {"label": np.array(labels, dtype=object)}
+    return FeatureTable(table.X, table.names, keys, table.sources)
+
+
 def _versions() -> dict[str, str]:
     versions = {"python": platform.python_version(), "terrainctl": __version__}
     for package in ("scikit-learn", "numpy", "scipy", "skops"):
@@ -125,10 +146,23 @@ def train(
     leakage_audit: bool = False,
     jobs: int = 1,
     on_candidate: Callable[[int, int], None] | None = None,
+    repeat: int = 0,
+    test_size: float = 0.5,
+    label_with: str | None = None,
+    captures: Path | None = None,
+    on_split: Callable[[int, int], None] | None = None,
 ) -> TrainSummary:
-    """Fit ``model`` on the sources and write ``output`` (.skops) with its card."""
+    """Fit ``model`` on the sources and write ``output`` (.skops) with its card.
+
+    ``repeat`` > 0 also scores ``repeat`` random train/test splits with the chosen
+    hyper-parameters (seed 001's protocol). ``label_with`` makes each label
+    ``<label>/<params[label_with]>`` (e.g. terrain × gait, seed 001 Table IV).
+    """
     spec = model_spec(model)
-    table = load_sources(sources, extractors=extractors, cache=output.parent / ".terrainctl-cache")
+    cache = output.parent / ".terrainctl-cache"
+    table = load_sources(sources, extractors=extractors, cache=cache)
+    if label_with is not None:
+        table = relabel(table, label_with, captures, sources[0], cache)
     if (problem := find_nan(table)) is not None:
         msg = f"{problem}; drop those samples or fix the extractor's input"
         raise DatasetError(msg)
@@ -163,6 +197,21 @@ def train(
         jobs=jobs,
         on_candidate=on_candidate,
     )
+    repeats = None
+    if repeat:
+        repeats = repeated_splits(
+            spec,
+            result.best_params,
+            fit.X,
+            y,
+            groups,
+            scaler=scaler,
+            protocol=protocol,
+            repeats=repeat,
+            test_size=test_size,
+            seed=seed,
+            on_split=on_split,
+        )
     test = None
     held_out = table.keys["split"] == "test"
     if fit_on == "train" and held_out.any():
@@ -198,6 +247,8 @@ def train(
         },
         "cv": result.cv,
         "leakage_audit": result.audit,
+        "repeats": repeats,
+        "label_with": label_with,
         "test": test,
         "probability": result.probability,
         "training": {

@@ -44,6 +44,10 @@ def synth_controller(
         str | None,
         typer.Option("--chart", help="hybrid5: the hybrid robot's locomotion-mode chart instead."),
     ] = None,
+    energy: Annotated[
+        Path | None,
+        typer.Option("--energy", help="energy.parquet: states are gaits, least J/cm per terrain."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print controller.json.")] = False,
 ) -> None:
     """Eq. 9 speed per terrain, the DES supervisor (Eqs. 10-12) checked and synthesised with faudes.
@@ -57,6 +61,12 @@ def synth_controller(
 
     if chart is not None:
         _locomotion_chart(chart, output, as_json)
+        return
+    if energy is not None:
+        from terrainctl.controlling import synth_energy_controller
+
+        summary = synth_energy_controller(energy, output, events=events, initial=initial)
+        _print_supervisor(summary, "least J/cm", events, output, as_json)
         return
     if source is None:
         msg = "give the acceleration-grid trials (accel-trial table or captures), or --chart"
@@ -72,6 +82,10 @@ def synth_controller(
         captures=captures,
         step_event=step_event,
     )
+    _print_supervisor(summary, f"v_lift {lift:g}", events, output, as_json)
+
+
+def _print_supervisor(summary: Any, what: str, events: str, output: Path, as_json: bool) -> None:
     if as_json:
         _json_out(json.loads((output / "controller.json").read_text()))
         return
@@ -92,14 +106,14 @@ def synth_controller(
             ]
             table.add_row(terrain, *cells, f"{best[terrain]:g}")
         out.print(table)
-    table = Table(title=f"supervisor (v_lift {lift:g}, {events} events)", title_justify="left")
-    for column in ("state", "v_down", "events into it", "terrains"):
+    table = Table(title=f"supervisor ({what}, {events} events)", title_justify="left")
+    for column in ("state", "setting", "events into it", "terrains"):
         table.add_column(column)
     for state in sup.states:
         into = [e for e in sup.events if sup.target[e] == state]
         terrains = sorted(t for t, e in sup.terrain_event.items() if e in into)
         mark = " (initial)" if state == sup.initial else ""
-        table.add_row(state + mark, f"{sup.speed[state]:g}", ", ".join(into), ", ".join(terrains))
+        table.add_row(state + mark, f"{sup.speed[state]}", ", ".join(into), ", ".join(terrains))
     out.print(table)
     s = checks["supervisor"]
     out.print(
@@ -377,3 +391,59 @@ def _locomotion_replay(
             f"{r['step_edges_seen']} / {r['stair_mode_frames']}",
         )
     out.print(table)
+
+
+@app.command()
+def energy(
+    captures: Annotated[Path, typer.Argument(help="Captures of runs with motor current.")],
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="energy.parquet to write.")
+    ] = None,
+    voltage: Annotated[
+        float | None, typer.Option("--voltage", help="Supply voltage (default: params voltage_v).")
+    ] = None,
+    cycles: Annotated[float, typer.Option("--cycles", help="Gait cycles the energy is for.")] = 3.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the table as JSON.")] = False,
+) -> None:
+    """Energy (Eq. 7) and J/cm (Eq. 8) per gait and terrain from motor current (seed 001 Table V).
+
+    Current: the joint states' effort (A) summed over motors; distance, gait, cycles and
+    voltage from the manifest params. The table feeds `synth-controller --energy`.
+    """
+    from terrainctl.energizing import energy_table, write_energy
+
+    table = energy_table(captures, voltage=voltage, cycles=cycles)
+    if output is not None:
+        write_energy(table, output)
+    if as_json:
+        _json_out(
+            {
+                "cycles": table.cycles,
+                "rows": table.rows,
+                "cheapest": table.cheapest(),
+                "skipped": table.skipped,
+            }
+        )
+        return
+    gaits = sorted({r["gait"] for r in table.rows})
+    terrains = sorted({r["terrain"] for r in table.rows})
+    cell = {(r["terrain"], r["gait"]): r for r in table.rows}
+    view = Table(
+        title=f"energy over {table.cycles:g} cycles (J) and J/cm, per gait", title_justify="left"
+    )
+    view.add_column("terrain")
+    for g in gaits:
+        view.add_column(f"{g} J", justify="right")
+    for g in gaits:
+        view.add_column(f"{g} J/cm", justify="right")
+    view.add_column("cheapest", justify="right")
+    cheapest = table.cheapest()
+    for t in terrains:
+        joules = [f"{cell[(t, g)]['joules']:.1f}" if (t, g) in cell else "-" for g in gaits]
+        per_cm = [f"{cell[(t, g)]['joules_per_cm']:.2f}" if (t, g) in cell else "-" for g in gaits]
+        view.add_row(t, *joules, *per_cm, cheapest[t])
+    out.print(view)
+    for source, why in table.skipped.items():
+        out.print(f"[yellow]skipped {source}: {why}[/yellow]")
+    if output is not None:
+        out.print(f"wrote {output}")

@@ -85,6 +85,17 @@ def train(
         typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
     ] = False,
     jobs: Annotated[int, typer.Option("--jobs", help="Folds fitted in parallel.")] = 1,
+    repeat: Annotated[
+        int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
+    ] = 0,
+    test_size: Annotated[float, typer.Option("--test-size", help="Test share of --repeat.")] = 0.5,
+    label_with: Annotated[
+        str | None,
+        typer.Option("--label-with", help="Manifest param joined to the label, e.g. gait."),
+    ] = None,
+    captures: Annotated[
+        Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the model card as JSON.")] = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
@@ -163,6 +174,15 @@ def train(
             f"accuracy {t['accuracy']:.4f}, macro "
             f"precision {t['macro_precision']:.4f}, recall {t['macro_recall']:.4f}",
         )
+    if card["repeats"]:
+        r = card["repeats"]
+        rates = ", ".join(
+            f"{c} {'-' if v is None else f'{v:.3f}'}" for c, v in r["per_class"].items()
+        )
+        table.add_row(
+            f"{r['repeats']} {r['protocol']} splits",
+            f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}; {rates}",
+        )
     table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
     table.add_row("card", str(summary.card_path))
     out.print(table)
@@ -227,6 +247,15 @@ def evaluate(
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Confusion-matrix heatmap PNG.")
     ] = None,
+    cycles: Annotated[
+        int, typer.Option("--cycles", help="One decision per k consecutive samples (product).")
+    ] = 1,
+    collapse: Annotated[
+        bool, typer.Option("--collapse", help="Score label/param classes by label alone.")
+    ] = False,
+    captures: Annotated[
+        Path | None, typer.Option("--captures", help="Captures for a --label-with model.")
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the report as JSON (schema report).")
     ] = False,
@@ -244,6 +273,9 @@ def evaluate(
         max_drop=max_drop,
         probs_out=probs_out,
         plot=plot,
+        cycles=cycles,
+        collapse=collapse,
+        captures=captures,
         minimums={
             "accuracy": min_accuracy,
             "macro_precision": min_precision,

@@ -144,3 +144,22 @@ def read_recording(captures: Path, row: dict[str, Any], needs: tuple[str, ...]) 
         clouds=_clouds(captures, rid) if "cloud" in needs else None,
         intrinsics=_intrinsics(captures, rid) if "camera_info" in needs else None,
     )
+
+
+def find_captures(table: Path, explicit: Path | None, why: str) -> Path:
+    """The captures a feature table was made from: ``explicit``, else ``.captures`` beside
+    it (the features cache) or ``../captures``; ``why`` says what needs them."""
+    if explicit is not None:
+        return explicit
+    for guess in (table.parent / ".captures", table.parent.parent / "captures"):
+        if (guess / "recordings.parquet").is_file():
+            return guess
+    msg = f"{table}: {why} are in the captures' manifest params; pass --captures CAPTURES_DIR"
+    raise DatasetError(msg)
+
+
+def recording_params(captures: Path) -> dict[str, dict[str, Any]]:
+    """recording_id → its manifest params."""
+    import json
+
+    return {r["recording_id"]: json.loads(r["params"] or "{}") for r in read_recordings(captures)}

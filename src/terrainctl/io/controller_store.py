@@ -55,7 +55,7 @@ def read_controller(directory: Path) -> tuple[Supervisor, dict[str, Any]]:
     s = doc["supervisor"]
     sup = Supervisor(
         states=list(s["states"]),
-        speed={k: float(v) for k, v in s["states"].items()},
+        speed={k: v if isinstance(v, str) else float(v) for k, v in s["states"].items()},
         events=sorted(s["events"]),
         target={e: v["state"] for e, v in s["events"].items()},
         terrain_event=dict(s["terrain_event"]),

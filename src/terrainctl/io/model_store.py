@@ -28,6 +28,7 @@ TRUSTED_TYPES = frozenset(
     {
         "sklearn.calibration._CalibratedClassifier",
         "sklearn.calibration._SigmoidCalibration",
+        "terrainctl.hmm_meta.HMMMetaClassifier",
     }
 )
 
