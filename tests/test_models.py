@@ -10,7 +10,7 @@ import pytest
 from terrainctl.errors import ConfigError
 from terrainctl.models import MODELS, build_pipeline, cv_splits, fit_model, resolve_grid
 
-from .learn_tables import CLASSES, make_samples
+from .learn_tables import CLASSES, FEATURES, make_samples
 
 
 def test_grouped_folds_never_share_a_group_and_cover_every_sample_once() -> None:
@@ -136,7 +136,9 @@ def test_one_class_is_refused() -> None:
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_every_model_fits_and_gives_probabilities(name: str) -> None:
-    s = make_samples(n_groups=3, per_group=5)
+    # hmm-meta cuts the columns into its eight segments: give it eight (one each)
+    names = tuple(f"f{i}" for i in range(8)) if name == "hmm-meta" else FEATURES
+    s = make_samples(n_groups=3, per_group=5, names=names)
     y = s.labels.astype(str)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # Nystroem: n_components > n_samples

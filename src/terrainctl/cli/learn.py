@@ -129,6 +129,11 @@ def train(
             leakage_audit=leakage_audit,
             jobs=jobs,
             on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
+            repeat=repeat,
+            test_size=test_size,
+            label_with=label_with,
+            captures=captures,
+            on_split=lambda i, n: bars.update(task, description="repeats", completed=i, total=n),
         )
     card = summary.card
     if as_json:

@@ -1,0 +1,117 @@
+"""k-cycle decisions, terrain × gait labels collapsed back, repeated random splits."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from terrainctl.errors import ConfigError
+from terrainctl.evaluation import collapse_classes, multi_cycle
+from terrainctl.fusion import consecutive_windows
+from terrainctl.io.probs import ProbTable
+
+from .learn_tables import invoke, make_samples, write_feature_table
+
+
+def test_consecutive_windows_stay_inside_a_recording_in_time_order() -> None:
+    recordings = np.array(["r1", "r1", "r2", "r1", "r2", "r2", "r2"], dtype=object)
+    times = np.array([30, 10, 5, 20, 1, 3, 2], dtype=np.int64)
+    windows, left = consecutive_windows(recordings, times, 2)
+    # r1 by time: rows 1 (10), 3 (20), 0 (30) → one window, one left;
+    # r2 by time: rows 4 (1), 6 (2), 5 (3), 2 (5) → two windows
+    assert windows.tolist() == [[1, 3], [4, 6], [5, 2]] and left == 1
+    with pytest.raises(ConfigError, match="--cycles 0"):
+        consecutive_windows(recordings, times, 0)
+
+
+def test_three_cycles_multiply_their_probabilities() -> None:
+    # two weak cycles for the true class a and one strong wrong one: the product
+    # (.6·.6·.2 = .072 vs .4·.4·.8 = .128) goes to b; single-cycle argmax is right 2 of 3
+    P = np.array([[0.6, 0.4], [0.6, 0.4], [0.2, 0.8]])  # noqa: N806
+    keys = {
+        "sample_id": np.array(["s0", "s1", "s2"], dtype=object),
+        "recording_id": np.array(["r", "r", "r"], dtype=object),
+        "label": np.array(["a", "a", "a"], dtype=object),
+        "t_start_ns": np.array([0, 1, 2], dtype=np.int64),
+    }
+    fused, left = multi_cycle(ProbTable(P, ["a", "b"], keys, "x"), 3)
+    np.testing.assert_allclose(fused.P, [[0.072 / 0.2, 0.128 / 0.2]])
+    assert left == 0 and fused.keys["sample_id"].tolist() == ["s0"]
+
+
+def test_collapse_sums_the_gaits_of_a_terrain() -> None:
+    P = np.array([[0.1, 0.2, 0.3, 0.4]])  # noqa: N806
+    classes = ["rock/g1", "rock/g2", "sand/g1", "sand/g2"]
+    keys = {
+        "sample_id": np.array(["s"], dtype=object),
+        "label": np.array(["sand/g2"], dtype=object),
+    }
+    out = collapse_classes(ProbTable(P, classes, keys, "x"))
+    assert out.classes == ["rock", "sand"]
+    np.testing.assert_allclose(out.P, [[0.3, 0.7]])
+    assert out.keys["label"].tolist() == ["sand"]
+
+
+def _with_captures(tmp_path: Path) -> tuple[Path, Path]:
+    """A feature table (3 classes × 4 runs × 6 samples) and captures whose params give each
+    run a gait: runs 0, 2 → g1; runs 1, 3 → g2."""
+    samples = make_samples(seed=4)
+    table = write_feature_table(tmp_path / "features" / "synthetic.parquet", samples)
+    rids = sorted(set(samples.keys["recording_id"].tolist()))
+    rows = [
+        {"recording_id": r, "params": json.dumps({"gait": f"g{int(r[-1]) % 2 + 1}"}), "error": None}
+        for r in rids
+    ]
+    cap = tmp_path / "captures"
+    cap.mkdir()
+    pq.write_table(pa.Table.from_pylist(rows), cap / "recordings.parquet")
+    return table, cap
+
+
+def test_train_repeat_and_label_with(tmp_path: Path) -> None:
+    table, _ = _with_captures(tmp_path)
+    model = tmp_path / "m.skops"
+    code, stdout, message = invoke(
+        "train",
+        table,
+        "-o",
+        model,
+        "--model",
+        "lda",
+        "--cv",
+        "stratified",
+        "--repeat",
+        "5",
+        "--label-with",
+        "gait",
+        "--json",
+    )
+    assert code == 0, message  # ../captures beside the features folder is found
+    card = json.loads(stdout)
+    assert card["label_with"] == "gait"
+    assert card["classes"] == [
+        f"{c}/{g}" for c in ("grass", "gravel", "sand") for g in ("g1", "g2")
+    ]
+    assert card["repeats"]["repeats"] == 5 and card["repeats"]["protocol"] == "stratified"
+    assert set(card["repeats"]["per_class"]) == set(card["classes"])
+    assert 0 <= card["repeats"]["total"] <= 1
+    # scored on the 6 terrain × gait classes, or collapsed back to the 3 terrains
+    code, stdout, message = invoke("evaluate", model, table, "--split", "all", "--json")
+    assert code == 0, message
+    assert len(json.loads(stdout)["classes"]) == 6
+    code, stdout, message = invoke(
+        "evaluate", model, table, "--split", "all", "--collapse", "--json"
+    )
+    assert code == 0, message
+    assert json.loads(stdout)["classes"] == ["grass", "gravel", "sand"]
+    code, stdout, message = invoke(
+        "evaluate", model, table, "--split", "all", "--collapse", "--cycles", "3", "--json"
+    )
+    report = json.loads(stdout)
+    # 12 runs × 6 samples in windows of 3 → 24 decisions
+    assert code == 0 and report["n_samples"] == 24 and report["cycles"] == 3
