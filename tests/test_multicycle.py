@@ -98,7 +98,9 @@ def test_train_repeat_and_label_with(tmp_path: Path) -> None:
         f"{c}/{g}" for c in ("grass", "gravel", "sand") for g in ("g1", "g2")
     ]
     assert card["repeats"]["repeats"] == 5 and card["repeats"]["protocol"] == "stratified"
-    assert set(card["repeats"]["per_class"]) == set(card["classes"])
+    # the repeats rate terrain × gait decisions per terrain (seed 001 Table IV)
+    assert card["repeats"]["collapsed"] is True
+    assert set(card["repeats"]["per_class"]) == {"grass", "gravel", "sand"}
     assert 0 <= card["repeats"]["total"] <= 1
     # scored on the 6 terrain × gait classes, or collapsed back to the 3 terrains
     code, stdout, message = invoke("evaluate", model, table, "--split", "all", "--json")

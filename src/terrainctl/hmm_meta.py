@@ -107,7 +107,8 @@ class HMMMetaClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         qda_rows, hmm_rows = self._split(codes)
         self.segment_classifiers_ = []
         for window in self._windows(X):
-            qda = QuadraticDiscriminantAnalysis(solver="eigen", shrinkage=self.shrinkage)
+            # tol: FFT magnitudes are strongly correlated, small eigenvalues are real
+            qda = QuadraticDiscriminantAnalysis(solver="eigen", shrinkage=self.shrinkage, tol=1e-12)
             self.segment_classifiers_.append(qda.fit(window[qda_rows], codes[qda_rows]))
         sequences = self._sequences(X)
         k, s = len(self.classes_), self.n_states
@@ -144,15 +145,18 @@ class HMMMetaClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         check_is_fitted(self)
         X = validate_data(self, X, reset=False)  # noqa: N806
         sequences = self._sequences(X)
+        # many cycles share a decision sequence: score each distinct one once
+        distinct, inverse = np.unique(sequences, axis=0, return_inverse=True)
         k = len(self.classes_)
-        out = np.empty((len(X), k))
+        scores = np.empty((len(distinct), k))
         for c in range(k):
             model = CategoricalHMM(n_components=self.n_states, n_features=k, init_params="")
             model.startprob_ = self.startprob_[c]
             model.transmat_ = self.transmat_[c]
             model.emissionprob_ = self.emissionprob_[c]
-            for i, sequence in enumerate(sequences):
-                out[i, c] = model.score(sequence.reshape(-1, 1))
+            for i, sequence in enumerate(distinct):
+                scores[i, c] = model.score(sequence.reshape(-1, 1))
+        out: NDArray[np.float64] = scores[np.ravel(inverse)]
         return out
 
     def predict_proba(self, X: Any) -> NDArray[np.float64]:  # noqa: N803

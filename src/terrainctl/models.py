@@ -430,46 +430,75 @@ def repeated_splits(
     test_size: float,
     seed: int,
     on_split: Callable[[int, int], None] | None = None,
+    cycles: int = 1,
+    recordings: NDArray[Any] | None = None,
+    times_ns: NDArray[np.int64] | None = None,
+    collapse: bool = False,
 ) -> dict[str, Any]:
     """Mean classification rate over ``repeats`` random train/test splits (seed 001's
     protocol: 50 splits), in total and per class, with ``params`` fixed.
 
     ``grouped`` holds whole groups out (GroupShuffleSplit); ``stratified`` splits samples
-    at random within classes (StratifiedShuffleSplit), as the seed did.
+    at random within classes (StratifiedShuffleSplit), as the seed did. ``cycles`` > 1 also
+    scores one decision per ``cycles`` consecutive test samples of a recording (the product
+    of their probabilities: seed 001's multi-cycle decision). ``collapse`` scores
+    ``label/param`` classes by their label alone (seed 001 Table IV's 10-way classifiers,
+    rated per terrain).
     """
     from sklearn.base import clone
     from sklearn.metrics import recall_score
     from sklearn.model_selection import GroupShuffleSplit, StratifiedShuffleSplit
 
+    from terrainctl.fusion import combine, consecutive_windows
+
     if repeats < 1 or not 0 < test_size < 1:
         msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"
         raise ConfigError(msg)
     base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
-    classes = sorted(set(y.tolist()))
+
+    def head(labels: NDArray[Any]) -> NDArray[Any]:
+        if not collapse:
+            return labels
+        return np.array([str(v).split("/", 1)[0] for v in labels], dtype=object)
+
+    classes = sorted(set(head(y).tolist()))
     if protocol == "grouped":
         splits = GroupShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
         pairs = splits.split(features, y, groups)
     else:
         splits = StratifiedShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
         pairs = splits.split(features, y)
-    totals, per_class = [], []
+    totals, per_class, multi = [], [], []
     for i, (train, test) in enumerate(pairs):
         with _quiet_fit():
             model = clone(base).fit(features[train], y[train])
-        predicted = model.predict(features[test])
-        totals.append(float(np.mean(predicted == y[test])))
-        present = [c for c in classes if (y[test] == c).any()]
-        recalls = recall_score(y[test], predicted, labels=present, average=None, zero_division=0.0)
+        predicted = head(model.predict(features[test]))
+        truth = head(y[test])
+        if cycles > 1 and recordings is not None and times_ns is not None:
+            windows, _ = consecutive_windows(recordings[test], times_ns[test], cycles)
+            if len(windows):
+                proba = model.predict_proba(features[test])
+                fused = combine(np.transpose(proba[windows], (1, 0, 2)), "product")
+                decided = np.asarray(model.classes_)[np.argmax(fused, axis=1)]
+                multi.append(float(np.mean(head(decided) == truth[windows[:, 0]])))
+        totals.append(float(np.mean(predicted == truth)))
+        present = [c for c in classes if (truth == c).any()]
+        recalls = recall_score(truth, predicted, labels=present, average=None, zero_division=0.0)
         row = dict.fromkeys(classes, np.nan) | dict(zip(present, recalls, strict=True))
         per_class.append([row[c] for c in classes])
         if on_split is not None:
             on_split(i + 1, repeats)
     rates = np.nanmean(np.array(per_class, dtype=float), axis=0)
     return {
+        "collapsed": collapse,
         "repeats": repeats,
         "protocol": protocol,
         "test_size": test_size,
         "total": float(np.mean(totals)),
         "total_std": float(np.std(totals)),
-        "per_class": {c: float(r) for c, r in zip(classes, rates, strict=True)},
+        "cycles": cycles,
+        "total_cycles": float(np.mean(multi)) if multi else None,
+        "per_class": {
+            c: None if np.isnan(r) else float(r) for c, r in zip(classes, rates, strict=True)
+        },
     }

@@ -151,6 +151,7 @@ def train(
     label_with: str | None = None,
     captures: Path | None = None,
     on_split: Callable[[int, int], None] | None = None,
+    cycles: int = 1,
 ) -> TrainSummary:
     """Fit ``model`` on the sources and write ``output`` (.skops) with its card.
 
@@ -211,6 +212,10 @@ def train(
             test_size=test_size,
             seed=seed,
             on_split=on_split,
+            cycles=cycles,
+            recordings=fit.keys["recording_id"],
+            times_ns=fit.keys["t_start_ns"],
+            collapse=label_with is not None,
         )
     test = None
     held_out = table.keys["split"] == "test"

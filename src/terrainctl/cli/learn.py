@@ -89,6 +89,9 @@ def train(
         int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
     ] = 0,
     test_size: Annotated[float, typer.Option("--test-size", help="Test share of --repeat.")] = 0.5,
+    cycles: Annotated[
+        int, typer.Option("--cycles", help="--repeat also scores k consecutive samples at once.")
+    ] = 1,
     label_with: Annotated[
         str | None,
         typer.Option("--label-with", help="Manifest param joined to the label, e.g. gait."),
@@ -133,6 +136,7 @@ def train(
             test_size=test_size,
             label_with=label_with,
             captures=captures,
+            cycles=cycles,
             on_split=lambda i, n: bars.update(task, description="repeats", completed=i, total=n),
         )
     card = summary.card
@@ -184,9 +188,14 @@ def train(
         rates = ", ".join(
             f"{c} {'-' if v is None else f'{v:.3f}'}" for c, v in r["per_class"].items()
         )
+        multi = (
+            f"; {r['cycles']} cycles at once {r['total_cycles']:.4f}"
+            if r.get("total_cycles") is not None
+            else ""
+        )
         table.add_row(
             f"{r['repeats']} {r['protocol']} splits",
-            f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}; {rates}",
+            f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}{multi}; {rates}",
         )
     table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
     table.add_row("card", str(summary.card_path))
