@@ -274,8 +274,8 @@ def features(
 
 
 # the commands of cli/learn.py and cli/control.py register themselves on `app`
+from terrainctl.cli import learn as _learn  # noqa: E402, I001  (order = order in --help)
 from terrainctl.cli import control as _control  # noqa: E402
-from terrainctl.cli import learn as _learn  # noqa: E402
 
 __all__ = ["_control", "_learn", "app", "main"]
 
