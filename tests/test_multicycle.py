@@ -117,3 +117,61 @@ def test_train_repeat_and_label_with(tmp_path: Path) -> None:
     report = json.loads(stdout)
     # 12 runs × 6 samples in windows of 3 → 24 decisions
     assert code == 0 and report["n_samples"] == 24 and report["cycles"] == 3
+
+
+def test_three_cycle_decisions_beat_one_cycle_on_bounce5(tmp_path: Path) -> None:
+    """The bounce5 world's true pitch (no camera: its tracking is tested elsewhere), cut
+    into cycles and mapped to FFT-all features; QDA held out by run, one decision per
+    cycle vs one per three consecutive cycles of a run."""
+    from terrainctl.features.bounce import cycle_features, fft_all_names
+    from terrainctl.synthetic import bounce5
+
+    x, rows = [], []
+    step = int(bounce5.SIM_HZ / bounce5.CAMERA_HZ)
+    for terrain in bounce5.TERRAINS:
+        for gait in bounce5.GAITS:
+            for run in range(6):
+                motion = bounce5.run_motion(0, terrain, gait, run, 9)
+                t_ns = np.round(motion.t_s[::step] * 1e9).astype(np.int64)
+                edges = np.round(motion.cycle_s * 1e9).astype(np.int64)
+                cycles = np.stack([edges[:-1], edges[1:]], axis=1)
+                feats = cycle_features(
+                    motion.pitch[::step],
+                    motion.roll[::step],
+                    t_ns,
+                    cycles,
+                    rate_hz=bounce5.CAMERA_HZ,
+                )
+                x.append(feats["fft_all"])
+                rid = f"{terrain}-{gait}-{run}"
+                rows += [(rid, terrain, int(c[0])) for c in cycles]
+    names = fft_all_names()
+    samples = make_samples()  # only for its Samples container
+    samples.X, samples.names = np.vstack(x), names
+    samples.keys = {
+        "sample_id": np.array([f"{r}-c{i:05d}" for i, (r, _, _) in enumerate(rows)], dtype=object),
+        "recording_id": np.array([r for r, _, _ in rows], dtype=object),
+        "label": np.array([t for _, t, _ in rows], dtype=object),
+        "group": np.array([r for r, _, _ in rows], dtype=object),
+        "split": np.array([None] * len(rows), dtype=object),
+        "t_start_ns": np.array([t for _, _, t in rows], dtype=np.int64),
+        "t_end_ns": np.array([t + 1 for _, _, t in rows], dtype=np.int64),
+    }
+    table = write_feature_table(tmp_path / "bounce.parquet", samples, extractor="bounce")
+    code, stdout, message = invoke(
+        "train",
+        table,
+        "-o",
+        tmp_path / "q.skops",
+        "--model",
+        "qda",
+        "--repeat",
+        "10",
+        "--cycles",
+        "3",
+        "--json",
+    )
+    assert code == 0, message
+    r = json.loads(stdout)["repeats"]
+    assert r["protocol"] == "grouped" and r["cycles"] == 3
+    assert r["total_cycles"] > r["total"] + 0.05, r

@@ -470,8 +470,16 @@ def repeated_splits(
         pairs = splits.split(features, y)
     totals, per_class, multi = [], [], []
     for i, (train, test) in enumerate(pairs):
-        with _quiet_fit():
-            model = clone(base).fit(features[train], y[train])
+        try:
+            with _quiet_fit():
+                model = clone(base).fit(features[train], y[train])
+        except (ValueError, np.linalg.LinAlgError) as err:
+            msg = (
+                f"--repeat: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
+                "a class has too few training samples there — raise --test-size's "
+                "complement, record more runs, or use --cv stratified"
+            )
+            raise ConfigError(msg) from None
         predicted = head(model.predict(features[test]))
         truth = head(y[test])
         if cycles > 1 and recordings is not None and times_ns is not None:
