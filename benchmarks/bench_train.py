@@ -52,7 +52,8 @@ def grid_scale(repeats: int) -> None:
     from sklearn.preprocessing import MinMaxScaler
     from sklearn.svm import SVC
 
-    from terrainctl.models import MODELS, cv_splits, fit_model
+    from terrainctl.models import MODELS
+    from terrainctl.selection import cv_splits, fit_model
 
     x, y, groups = _table(360, 0)
     spec = MODELS["svm-rbf"]
@@ -85,7 +86,8 @@ def grid_scale(repeats: int) -> None:
 def large() -> None:
     from sklearn.metrics import accuracy_score
 
-    from terrainctl.models import MODELS, fit_model
+    from terrainctl.models import MODELS
+    from terrainctl.selection import fit_model
 
     x, y, groups = _table(25_000, 1)
     rng = np.random.default_rng(1)

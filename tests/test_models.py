@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from terrainctl.errors import ConfigError
-from terrainctl.models import MODELS, build_pipeline, cv_splits, fit_model, resolve_grid
+from terrainctl.models import MODELS, build_pipeline, resolve_grid
+from terrainctl.selection import cv_splits, fit_model
 
 from .learn_tables import CLASSES, FEATURES, make_samples
 

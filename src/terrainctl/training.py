@@ -29,7 +29,8 @@ from terrainctl.io.feature_tables import (
 )
 from terrainctl.io.model_store import save_model
 from terrainctl.metrics import score
-from terrainctl.models import fit_model, groups_per_class, model_spec, repeated_splits
+from terrainctl.models import model_spec
+from terrainctl.selection import fit_model, groups_per_class, repeated_splits
 
 
 @dataclass

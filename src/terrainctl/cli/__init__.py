@@ -273,11 +273,19 @@ def features(
     out.print(table)
 
 
-# the commands of cli/learn.py and cli/control.py register themselves on `app`
-from terrainctl.cli import learn as _learn  # noqa: E402, I001  (order = order in --help)
-from terrainctl.cli import control as _control  # noqa: E402
+def json_out(doc: Any) -> None:
+    """A --json document on stdout (sorted keys, so diffs of two runs are meaningful)."""
+    sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
-__all__ = ["_control", "_learn", "app", "main"]
+
+# the commands of the other cli modules register themselves on `app`; import order is
+# the order of `terrainctl --help`
+from terrainctl.cli import learn as _learn  # noqa: E402, I001
+from terrainctl.cli import fuse as _fuse  # noqa: E402
+from terrainctl.cli import control as _control  # noqa: E402
+from terrainctl.cli import simulate as _simulate  # noqa: E402
+
+__all__ = ["_control", "_fuse", "_learn", "_simulate", "app", "json_out", "main"]
 
 
 def main() -> None:

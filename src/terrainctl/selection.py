@@ -1,0 +1,328 @@
+"""Model selection: grouped folds, the grid search, the final fit, repeated random splits.
+
+Cross-validation is grouped by default: the samples of one group (a run, a recording,
+a session) are never on both sides of a fold. The reported CV score is the chosen grid
+point's mean fold accuracy.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrainctl.errors import ConfigError
+from terrainctl.models import ModelSpec, build_pipeline, resolve_grid
+
+Splits = list[tuple[NDArray[np.intp], NDArray[np.intp]]]
+PROTOCOLS = ("grouped", "stratified")
+
+
+def groups_per_class(y: NDArray[Any], groups: NDArray[Any]) -> dict[str, int]:
+    """Number of distinct groups of each class."""
+    return {str(c): len(set(groups[y == c].tolist())) for c in np.unique(y)}
+
+
+def cv_splits(
+    protocol: str, y: NDArray[Any], groups: NDArray[Any], *, folds: int, seed: int
+) -> Splits:
+    """Fold indices: ``grouped`` (StratifiedGroupKFold) or ``stratified`` (window level).
+
+    The number of folds shrinks to what the data allow (groups, or the smallest class).
+    """
+    from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
+
+    if protocol == "grouped":
+        per_class = groups_per_class(y, groups)
+        fewest = min(per_class, key=lambda c: per_class[c])
+        if per_class[fewest] < 2:
+            msg = (
+                f"grouped cross-validation needs two or more groups (runs/recordings) of "
+                f"every class; {fewest!r} has {per_class[fewest]} — record more runs, or use "
+                "--cv split / --cv stratified"
+            )
+            raise ConfigError(msg)
+        smallest = int(min(np.unique(y, return_counts=True)[1]))
+        n_splits = min(folds, len(set(groups.tolist())), smallest)
+        splitter: Any = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
+        return [(tr, te) for tr, te in splitter.split(np.zeros(len(y)), y, groups)]
+    if protocol == "stratified":
+        smallest = int(min(np.unique(y, return_counts=True)[1]))
+        if smallest < 2:
+            msg = "stratified cross-validation needs at least two samples of every class"
+            raise ConfigError(msg)
+        splitter = StratifiedKFold(n_splits=min(folds, smallest), shuffle=True, random_state=seed)
+        return [(tr, te) for tr, te in splitter.split(np.zeros(len(y)), y)]
+    msg = f"--cv {protocol!r}: unknown (use grouped, stratified or split)"
+    raise ConfigError(msg)
+
+
+@dataclass
+class Candidate:
+    """One point of the grid and its fold scores (accuracy)."""
+
+    params: dict[str, Any]
+    scores: list[float]
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.scores))
+
+    @property
+    def std(self) -> float:
+        return float(np.std(self.scores))
+
+
+@dataclass
+class FitResult:
+    """A fitted pipeline (with ``predict_proba``) and how it was chosen."""
+
+    pipeline: Any
+    classes: list[str]
+    best_params: dict[str, Any]
+    candidates: list[Candidate]
+    cv: dict[str, Any]
+    audit: dict[str, Any] | None
+    probability: dict[str, Any]
+    fit_time_s: float
+
+
+@contextmanager
+def _quiet_fit() -> Iterator[None]:
+    """Silence sklearn's per-fit chatter: a fold missing a class, a collinear QDA, an MLP
+    that stops at max_iter are scored (or fitted) like any other."""
+    from sklearn.exceptions import ConvergenceWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", (ConvergenceWarning, UserWarning, RuntimeWarning))
+        yield
+
+
+def _fold_scores(
+    pipeline: Any, features: NDArray[Any], y: NDArray[Any], splits: Splits, jobs: int
+) -> list[float]:
+    from sklearn.model_selection import cross_val_score
+
+    with _quiet_fit():
+        scores = cross_val_score(
+            pipeline, features, y, cv=splits, n_jobs=jobs, scoring="accuracy", error_score="raise"
+        )
+    return [float(s) for s in scores]
+
+
+def _calibrated(
+    pipeline: Any, y: NDArray[Any], groups: NDArray[Any], seed: int
+) -> tuple[Any, dict[str, Any]]:
+    """Wrap the pipeline's SVM in CalibratedClassifierCV with grouped inner folds."""
+    from sklearn.calibration import CalibratedClassifierCV
+
+    per_class = min(groups_per_class(y, groups).values())
+    protocol = "grouped" if per_class >= 2 else "stratified"
+    folds = min(5, per_class) if protocol == "grouped" else 3
+    splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
+    clf = pipeline.named_steps["clf"]
+    pipeline.steps[-1] = (
+        "clf",
+        CalibratedClassifierCV(clf, method="sigmoid", cv=splits, ensemble=False),
+    )
+    return pipeline, {"method": "sigmoid", "folds": protocol, "n_folds": len(splits)}
+
+
+def fit_model(
+    spec: ModelSpec,
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    *,
+    scaler: str = "minmax",
+    protocol: str = "grouped",
+    folds: int = 5,
+    seed: int = 0,
+    grid: dict[str, list[Any]] | None = None,
+    audit: bool = False,
+    jobs: int = 1,
+    on_candidate: Callable[[int, int], None] | None = None,
+) -> FitResult:
+    """Select hyper-parameters by cross-validation, then fit on all of ``features``.
+
+    features: (n, d); y: (n,) class names; groups: (n,) group ids for grouped folds.
+    ``grid`` overrides the spec's default grid (an empty dict: no search).
+    The reported CV score is the chosen candidate's mean fold accuracy.
+    """
+    from sklearn.base import clone
+    from sklearn.model_selection import ParameterGrid
+
+    classes = sorted(set(y.tolist()))
+    if len(classes) < 2:
+        only = classes[0] if classes else "none"
+        msg = f"only one class ({only}) in the training samples; a classifier needs two or more"
+        raise ConfigError(msg)
+    start = time.perf_counter()
+    base = build_pipeline(spec, scaler=scaler, seed=seed)
+    space = resolve_grid(base, spec.grid if grid is None else grid)
+    splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
+    points = list(ParameterGrid(space)) if space else [{}]
+    candidates = []
+    failure = ""
+    for i, params in enumerate(points):
+        try:
+            scores = _fold_scores(clone(base).set_params(**params), features, y, splits, jobs)
+        except (ValueError, np.linalg.LinAlgError) as err:
+            # e.g. QDA on a class with fewer samples than features: this point is unusable
+            failure = f"{type(err).__name__}: {str(err).splitlines()[0]}"
+        else:
+            candidates.append(Candidate(dict(params), scores))
+        if on_candidate is not None:
+            on_candidate(i + 1, len(points))
+    if not candidates:
+        msg = (
+            f"--model {spec.name} cannot be fit on these features at any grid point "
+            f"({failure}); try another --model or --grid (e.g. qda: --grid solver=eigen "
+            "--grid shrinkage=auto)"
+        )
+        raise ConfigError(msg)
+    # the first of the best, as GridSearchCV picks
+    best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
+    chosen = candidates[best]
+    cv = {
+        "protocol": protocol,
+        "n_folds": len(splits),
+        "scoring": "accuracy",
+        "mean": chosen.mean,
+        "std": chosen.std,
+        "per_fold": chosen.scores,
+        "n_groups": len(set(groups.tolist())),
+    }
+    report_audit = None
+    if audit:
+        other = "stratified" if protocol == "grouped" else "grouped"
+        other_scores = _fold_scores(
+            clone(base).set_params(**chosen.params),
+            features,
+            y,
+            cv_splits(other, y, groups, folds=folds, seed=seed),
+            jobs,
+        )
+        by_protocol = {protocol: chosen.mean, other: float(np.mean(other_scores))}
+        report_audit = {
+            "grouped": by_protocol["grouped"],
+            "stratified": by_protocol["stratified"],
+            "optimism": by_protocol["stratified"] - by_protocol["grouped"],
+        }
+    final = clone(base).set_params(**chosen.params)
+    probability: dict[str, Any] = {"method": "native"}
+    if spec.calibrate:
+        final, probability = _calibrated(final, y, groups, seed)
+    with _quiet_fit():
+        final.fit(features, y)
+    return FitResult(
+        final,
+        classes,
+        dict(chosen.params),
+        candidates,
+        cv,
+        report_audit,
+        probability,
+        time.perf_counter() - start,
+    )
+
+
+def repeated_splits(
+    spec: ModelSpec,
+    params: dict[str, Any],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    *,
+    scaler: str,
+    protocol: str,
+    repeats: int,
+    test_size: float,
+    seed: int,
+    on_split: Callable[[int, int], None] | None = None,
+    cycles: int = 1,
+    recordings: NDArray[Any] | None = None,
+    times_ns: NDArray[np.int64] | None = None,
+    collapse: bool = False,
+) -> dict[str, Any]:
+    """Mean classification rate over ``repeats`` random train/test splits (seed 001's
+    protocol: 50 splits), in total and per class, with ``params`` fixed.
+
+    ``grouped`` holds whole groups out (GroupShuffleSplit); ``stratified`` splits samples
+    at random within classes (StratifiedShuffleSplit), as the seed did. ``cycles`` > 1 also
+    scores one decision per ``cycles`` consecutive test samples of a recording (the product
+    of their probabilities: seed 001's multi-cycle decision). ``collapse`` scores
+    ``label/param`` classes by their label alone (seed 001 Table IV's 10-way classifiers,
+    rated per terrain).
+    """
+    from sklearn.base import clone
+    from sklearn.metrics import recall_score
+    from sklearn.model_selection import GroupShuffleSplit, StratifiedShuffleSplit
+
+    from terrainctl.fusion import combine, consecutive_windows
+
+    if repeats < 1 or not 0 < test_size < 1:
+        msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"
+        raise ConfigError(msg)
+    base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
+
+    def head(labels: NDArray[Any]) -> NDArray[Any]:
+        if not collapse:
+            return labels
+        return np.array([str(v).split("/", 1)[0] for v in labels], dtype=object)
+
+    classes = sorted(set(head(y).tolist()))
+    if protocol == "grouped":
+        splits = GroupShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
+        pairs = splits.split(features, y, groups)
+    else:
+        splits = StratifiedShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
+        pairs = splits.split(features, y)
+    totals, per_class, multi = [], [], []
+    for i, (train, test) in enumerate(pairs):
+        try:
+            with _quiet_fit():
+                model = clone(base).fit(features[train], y[train])
+        except (ValueError, np.linalg.LinAlgError) as err:
+            msg = (
+                f"--repeat: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
+                "a class has too few training samples there — raise --test-size's "
+                "complement, record more runs, or use --cv stratified"
+            )
+            raise ConfigError(msg) from None
+        predicted = head(model.predict(features[test]))
+        truth = head(y[test])
+        if cycles > 1 and recordings is not None and times_ns is not None:
+            windows, _ = consecutive_windows(recordings[test], times_ns[test], cycles)
+            if len(windows):
+                proba = model.predict_proba(features[test])
+                fused = combine(np.transpose(proba[windows], (1, 0, 2)), "product")
+                decided = np.asarray(model.classes_)[np.argmax(fused, axis=1)]
+                multi.append(float(np.mean(head(decided) == truth[windows[:, 0]])))
+        totals.append(float(np.mean(predicted == truth)))
+        present = [c for c in classes if (truth == c).any()]
+        recalls = recall_score(truth, predicted, labels=present, average=None, zero_division=0.0)
+        row = dict.fromkeys(classes, np.nan) | dict(zip(present, recalls, strict=True))
+        per_class.append([row[c] for c in classes])
+        if on_split is not None:
+            on_split(i + 1, repeats)
+    rates = np.nanmean(np.array(per_class, dtype=float), axis=0)
+    return {
+        "collapsed": collapse,
+        "repeats": repeats,
+        "protocol": protocol,
+        "test_size": test_size,
+        "total": float(np.mean(totals)),
+        "total_std": float(np.std(totals)),
+        "cycles": cycles,
+        "total_cycles": float(np.mean(multi)) if multi else None,
+        "per_class": {
+            c: None if np.isnan(r) else float(r) for c, r in zip(classes, rates, strict=True)
+        },
+    }
