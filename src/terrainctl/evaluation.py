@@ -7,7 +7,6 @@ precision / recall / F1, accuracy and the expected calibration error; quality ga
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ import numpy as np
 from terrainctl import __version__
 from terrainctl.calibration import expected_calibration_error
 from terrainctl.errors import ConfigError, DatasetError, ModelError
-from terrainctl.io.dataset import validate
+from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
 from terrainctl.io.model_store import load_model
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
@@ -262,10 +261,6 @@ def _gate(report: dict[str, Any], minimums: dict[str, float | None]) -> list[str
 
 
 def _read_report(path: Path) -> dict[str, Any]:
-    try:
-        doc: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        msg = f"--baseline {path}: not a readable JSON report ({err}); write one with --json"
-        raise ConfigError(msg) from None
-    validate(doc, "report", path)
-    return doc
+    return read_document(
+        path, "report", "JSON report (write one with --json)", label=f"--baseline {path}"
+    )

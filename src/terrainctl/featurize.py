@@ -10,7 +10,6 @@ come out in recording order whatever the number of jobs.
 from __future__ import annotations
 
 import json
-import tomllib
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ from terrainctl.errors import ConfigError, FeatureError
 from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
 from terrainctl.io.capture_reader import read_recording, read_recordings
-from terrainctl.io.dataset import content_sha256, validate
+from terrainctl.io.dataset import content_sha256, read_document
 from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
 from terrainctl.io.tables import write_table_atomic
 
@@ -50,12 +49,7 @@ def load_params(path: Path | None) -> dict[str, dict[str, Any]]:
     """Per-extractor parameters from a ``features.toml`` (validated by its JSON Schema)."""
     if path is None:
         return {}
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        msg = f"{path}: not a readable TOML file ({err})"
-        raise ConfigError(msg) from None
-    validate(doc, "features", path)
+    doc = read_document(path, "features", "TOML file", toml=True)
     return {name: dict(values) for name, values in doc.items()}
 
 

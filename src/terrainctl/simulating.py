@@ -10,7 +10,6 @@ terrain turns the timeline into distance walked, against the best and worst fixe
 from __future__ import annotations
 
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ import pyarrow as pa
 from terrainctl.controller import Supervisor
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.controller_store import read_controller
-from terrainctl.io.dataset import validate
+from terrainctl.io.dataset import read_document
 from terrainctl.io.tables import write_table_atomic
 from terrainctl.simulation import (
     confusion_pools,
@@ -50,12 +49,7 @@ class Route:
 
 def load_route(path: Path, rate_hz: float) -> Route:
     """A ``ROUTE.toml`` (schema ``route``); ``rate_hz`` unless the file names its own."""
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        msg = f"{path}: not a readable route TOML file ({err})"
-        raise ConfigError(msg) from None
-    validate(doc, "route", path)
+    doc = read_document(path, "route", "route TOML file", toml=True)
     rate = float(doc.get("rate_hz", rate_hz))
     samples = [
         int(s["samples"]) if "samples" in s else max(1, round(s["duration_s"] * rate))
@@ -99,12 +93,7 @@ def classifier_from_probs(probs: Any) -> Classifier:
 
 def classifier_from_report(path: Path) -> Classifier:
     """Pools from an ``evaluate --json`` report's confusion matrix."""
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        msg = f"--confusion {path}: not a readable JSON report ({err})"
-        raise ConfigError(msg) from None
-    validate(doc, "report", path)
+    doc = read_document(path, "report", "JSON report", label=f"--confusion {path}")
     confusion = np.asarray(doc["confusion"], dtype=np.int64)
     k = len(doc["classes"])
     if confusion.shape != (k, k):

@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from terrainctl.controller import Supervisor
-from terrainctl.errors import ConfigError, OutputError
-from terrainctl.io.dataset import validate
+from terrainctl.errors import OutputError
+from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.tables import atomic_path, write_bytes_atomic
 from terrainctl.locomotion import LocomotionChart
 
@@ -43,15 +43,8 @@ def write_controller_json(doc: dict[str, Any], path: Path) -> None:
 def read_controller(directory: Path) -> tuple[Supervisor, dict[str, Any]]:
     """The supervisor of ``DIR/controller.json`` and the whole document."""
     path = directory / "controller.json"
-    try:
-        doc: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        msg = f"{path}: missing; write a controller with `terrainctl synth-controller`"
-        raise ConfigError(msg) from None
-    except (OSError, json.JSONDecodeError) as err:
-        msg = f"{path}: not a readable controller file ({err})"
-        raise ConfigError(msg) from None
-    validate(doc, "controller", path)
+    missing = f"{path}: missing; write a controller with `terrainctl synth-controller`"
+    doc = read_document(path, "controller", "controller file", missing=missing)
     s = doc["supervisor"]
     sup = Supervisor(
         states=list(s["states"]),
@@ -76,12 +69,7 @@ def read_locomotion(directory: Path) -> LocomotionChart | None:
     path = directory / "locomotion.json"
     if not path.is_file():
         return None
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        msg = f"{path}: not a readable locomotion chart ({err})"
-        raise ConfigError(msg) from None
-    validate(doc, "locomotion", path)
+    doc = read_document(path, "locomotion", "locomotion chart")
     step = doc["step_detection"]
     return LocomotionChart(
         dict(doc["modes"]), tuple(step["rows"]), tuple(step["columns"]), float(step["threshold"])

@@ -19,7 +19,7 @@ from typing import Any
 
 import jsonschema
 
-from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
 from terrainctl.io.decode import ROS2_DISTROS
 from terrainctl.io.formats import LOG_SUFFIXES, sniff_format
 
@@ -78,6 +78,39 @@ def validate(document: Any, schema_name: str, where: Path) -> None:
         at = "/".join(str(p) for p in err.absolute_path) or "(top level)"
         msg = f"{where}: {at}: {err.message} (see schemas/{schema_name}.schema.json)"
         raise ConfigError(msg)
+
+
+def read_document(
+    path: Path,
+    schema_name: str | None,
+    what: str,
+    *,
+    label: str | None = None,
+    missing: str | None = None,
+    error: type[TerrainctlError] = ConfigError,
+    toml: bool | None = None,
+) -> dict[str, Any]:
+    """A JSON or TOML file (``toml``, else by suffix), validated against its schema.
+
+    Errors name ``label`` (default: the path) and ``what`` the file should have been;
+    ``missing`` is the message (with its fix) for a file that does not exist.
+    """
+    where = label or str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        is_toml = path.suffix == ".toml" if toml is None else toml
+        doc = tomllib.loads(text) if is_toml else json.loads(text)
+    except FileNotFoundError:
+        raise error(missing or f"{where}: no such file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
+        msg = f"{where}: not a readable {what} ({err})"
+        raise error(msg) from None
+    if not isinstance(doc, dict):
+        msg = f"{where}: not a {what} (expected an object at the top level)"
+        raise error(msg)
+    if schema_name is not None:
+        validate(doc, schema_name, path)
+    return doc
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

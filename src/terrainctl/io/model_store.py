@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from terrainctl.errors import ModelError
-from terrainctl.io.dataset import validate
+from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.tables import write_bytes_atomic
 
 # types terrainctl's pipelines contain that skops does not trust by default
@@ -121,13 +121,5 @@ def load_model(path: Path) -> tuple[Any, dict[str, Any]]:
 
 def read_card(path: Path) -> dict[str, Any]:
     """A model card, validated against its schema."""
-    try:
-        card: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        msg = f"{path}: model card missing (`terrainctl train` writes it beside the .skops file)"
-        raise ModelError(msg) from None
-    except (OSError, json.JSONDecodeError) as err:
-        msg = f"{path}: not a readable JSON model card ({err})"
-        raise ModelError(msg) from None
-    validate(card, "model_card", path)
-    return card
+    missing = f"{path}: model card missing (`terrainctl train` writes it beside the .skops file)"
+    return read_document(path, "model_card", "JSON model card", missing=missing, error=ModelError)
