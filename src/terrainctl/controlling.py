@@ -9,7 +9,7 @@ and synthesises it with libFAUDES.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,7 @@ class Trials:
     v_lift: np.ndarray[Any, Any]
     v_down: np.ndarray[Any, Any]
     std: np.ndarray[Any, Any]
+    skipped: list[dict[str, str]] = field(default_factory=list)  # failed at ingest
 
 
 @dataclass
@@ -45,7 +46,9 @@ class ControllerSummary:
     notes: list[str]
 
 
-def load_trials(source: Path, *, axis: str, captures: Path | None, cache: Path) -> Trials:
+def load_trials(
+    source: Path, *, axis: str, captures: Path | None, cache: Path, keep_going: bool = False
+) -> Trials:
     """Trials from an accel-trial table (+ captures) or from captures / a raw dataset."""
     from terrainctl.io.capture_reader import find_captures, recording_params
 
@@ -55,13 +58,15 @@ def load_trials(source: Path, *, axis: str, captures: Path | None, cache: Path) 
     else:
         from terrainctl.featurize import ensure_captures, extract_features
 
-        captures = ensure_captures(source, cache)
+        captures = ensure_captures(source, cache, keep_going=keep_going)
         summary = extract_features(captures, cache, extractors=["accel-trial"], reuse=True)
         table = read_feature_table(summary[0].path)
     if table.sources[0].extractor != "accel-trial":
         msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
         raise DatasetError(msg)
-    return _trials(table, recording_params(captures), axis, source)
+    trials = _trials(table, recording_params(captures), axis, source)
+    trials.skipped = table.sources[0].skipped
+    return trials
 
 
 def _trials(
@@ -97,6 +102,7 @@ def synth_controller(
     captures: Path | None = None,
     step_event: bool = False,
     plots: bool = True,
+    keep_going: bool = False,
 ) -> ControllerSummary:
     """Build, check and write the controller directory."""
     from terrainctl.synthetic.terrains12 import ABBREV
@@ -104,7 +110,9 @@ def synth_controller(
     if axis not in ("x", "y", "z"):
         msg = f"--axis {axis!r}: use x, y or z"
         raise ConfigError(msg)
-    trials = load_trials(source, axis=axis, captures=captures, cache=out / ".cache")
+    trials = load_trials(
+        source, axis=axis, captures=captures, cache=out / ".cache", keep_going=keep_going
+    )
     tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
     chosen = next((t for v, t in tables.items() if np.isclose(v, lift)), None)
     if chosen is None:
@@ -115,6 +123,9 @@ def synth_controller(
     sup = build_supervisor(optimum, events=events, abbrev=ABBREV, initial=initial)
     synthesis = synthesise(sup, step_event=step_event)
     files, notes = _write(out, tables, chosen, sup, synthesis, plots)
+    notes += [
+        f"skipped {s['source']}, which failed to ingest: {s['error']}" for s in trials.skipped
+    ]
     listed = sorted([*files, "controller.json"])
     doc = {
         "terrainctl_version": __version__,

@@ -53,15 +53,36 @@ class QualityGateError(TerrainctlError):
 
 
 class OutputError(TerrainctlError):
-    """An output directory or file cannot be written."""
+    """An output directory or file cannot be written (also: a full disk, a held lock)."""
 
     exit_code = 4
+
+
+class IngestFailuresError(TerrainctlError):
+    """Recordings of a raw dataset failed to ingest under a command that needs them all.
+
+    ``lines`` are the failures, one line each, as ``ingest`` prints them.
+    """
+
+    exit_code = 1
+
+    def __init__(self, lines: list[str], hint: str) -> None:
+        super().__init__(f"{len(lines)} recording(s) failed to ingest; {hint}")
+        self.lines = lines
+
+
+class InternalError(TerrainctlError):
+    """An unexpected exception: a bug or an input no check foresaw (EX_SOFTWARE)."""
+
+    exit_code = 70
 
 
 __all__ = [
     "ConfigError",
     "DatasetError",
     "FeatureError",
+    "IngestFailuresError",
+    "InternalError",
     "MessageError",
     "ModelError",
     "OutputError",

@@ -20,10 +20,10 @@ import numpy as np
 import pyarrow as pa
 
 from terrainctl import __version__
-from terrainctl.errors import ConfigError, FeatureError
+from terrainctl.errors import ConfigError, FeatureError, IngestFailuresError
 from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
-from terrainctl.io.capture_reader import read_recording, read_recordings
+from terrainctl.io.capture_reader import check_tables, read_recording, read_recordings
 from terrainctl.io.dataset import content_sha256, read_document
 from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
 from terrainctl.io.tables import write_table_atomic
@@ -43,6 +43,7 @@ class ExtractorSummary:
     samples: int = 0
     features: int = 0
     dropped: Counter[str] = field(default_factory=Counter)
+    skipped: list[dict[str, str]] = field(default_factory=list)  # failed at ingest
 
 
 def load_params(path: Path | None) -> dict[str, dict[str, Any]]:
@@ -126,18 +127,30 @@ def _cached(path: Path, meta: dict[str, str]) -> ExtractorSummary | None:
     return ExtractorSummary(meta["terrainctl.extractor"], path, len(recordings), rows, len(names))
 
 
-def ensure_captures(source: Path, out: Path) -> Path:
+def ensure_captures(source: Path, out: Path, *, keep_going: bool = False) -> Path:
     """``source`` if it holds captures, else ingest the dataset into ``out/.captures``.
 
-    The cache is an ordinary captures folder: a re-run ingests only what changed.
+    The cache is an ordinary captures folder: a re-run ingests only what changed. A
+    recording that fails to ingest raises IngestFailuresError (every failure, one line each)
+    unless ``keep_going``; its row then stays in the cache's recordings.parquet, and the
+    feature tables made from it list it as skipped.
     """
     if (source / "recordings.parquet").is_file():
         return source
     from terrainctl.ingest import ingest
 
     cache = out / ".captures"
-    ingest(source, cache, keep_going=True)
+    summary = ingest(source, cache, keep_going=True)
+    if summary.failed and not keep_going:
+        lines = [str(row["error"]) for row in summary.failed]
+        raise IngestFailuresError(lines, "fix them, or pass --keep-going to go on without them")
     return cache
+
+
+def skipped_recordings(captures: Path) -> list[dict[str, str]]:
+    """Recordings of ``captures`` that failed at ingest: source and error line."""
+    return [{"source": r["source"], "error": r["error"]} for r in read_recordings(captures)
+            if r["error"] is not None]  # fmt: skip
 
 
 def extract_features(
@@ -158,6 +171,9 @@ def extract_features(
     from joblib import Parallel, delayed
 
     rows = [r for r in read_recordings(captures) if r["error"] is None]
+    for row in rows:
+        check_tables(captures, row)  # a table lost since ingest is an error, never a silent drop
+    skipped = skipped_recordings(captures)
     inputs = content_sha256(captures / "recordings.parquet")
     chosen = _choose(extractors, rows)
     summaries = []
@@ -174,6 +190,7 @@ def extract_features(
             "terrainctl.inputs_sha256": inputs,
         }
         if reuse and (cached := _cached(path, meta)) is not None:
+            cached.skipped = skipped
             summaries.append(cached)
             continue
         if on_extractor is not None:
@@ -186,8 +203,10 @@ def extract_features(
         table = _table([b for b, _ in used], [r for _, r in used], names)
         meta["terrainctl.feature_names_sha256"] = names_sha256(names)
         meta["terrainctl.version"] = __version__
+        meta["terrainctl.skipped_recordings"] = json.dumps(skipped, sort_keys=True)
         write_table_atomic(table.replace_schema_metadata(meta), path)
         summary = ExtractorSummary(name, path, len(used), table.num_rows, len(names))
+        summary.skipped = skipped
         for block in blocks:
             summary.dropped.update(block.dropped)
         summaries.append(summary)

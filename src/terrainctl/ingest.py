@@ -8,11 +8,20 @@ Layout written under CAPTURES::
 A recording whose source hash is unchanged since the last run is skipped (``force``
 redoes it). A failing recording leaves none of its tables behind; without ``keep_going``
 the run stops at the first failure, with it every other recording is still ingested.
+
+Failure behaviour: one run at a time holds the folder's lock (:mod:`io.output_lock`).
+A recording's tables are written to temporary files and renamed only once all of them
+are complete; ``recordings.parquet`` is rewritten (temp + rename) after each ingested
+recording, so a killed run is resumed by the next one, and tables no longer listed are
+pruned only after the final swap. An error writing the output (a full disk) stops the
+run and leaves every listed table in place; an unexpected exception inside one recording
+fails that recording (:class:`InternalError`) and, with ``keep_going``, the run goes on.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from terrainctl import __version__
-from terrainctl.errors import OutputError, TerrainctlError
+from terrainctl.errors import InternalError, OutputError, TerrainctlError
 from terrainctl.io.capture import CaptureResult, capture_log, describe_error, message_counts
 from terrainctl.io.dataset import (
     DatasetConfig,
@@ -33,6 +42,7 @@ from terrainctl.io.dataset import (
     recording_id,
 )
 from terrainctl.io.formats import Format, detect_format
+from terrainctl.io.output_lock import output_lock, remove_stale_temp
 from terrainctl.io.parquet_input import capture_parquet
 from terrainctl.io.tables import MODALITIES, TableWriter, write_table_atomic
 
@@ -90,6 +100,8 @@ class IngestSummary:
     captures: Path
     recordings: list[dict[str, Any]] = field(default_factory=list)
     status: dict[str, str] = field(default_factory=dict)  # recording_id → ingested|skipped|failed
+    internal: list[str] = field(default_factory=list)  # recording ids failed by InternalError
+    stale_removed: int = 0  # temporary files of killed runs deleted at the start
 
     @property
     def failed(self) -> list[dict[str, Any]]:
@@ -125,11 +137,6 @@ def _unchanged(row: dict[str, Any] | None, captures: Path) -> bool:
     return all(_table_path(captures, m, row["recording_id"]).is_file() for m in tables)
 
 
-def _remove_tables(captures: Path, rid: str) -> None:
-    for modality in MODALITIES:
-        _table_path(captures, modality, rid).unlink(missing_ok=True)
-
-
 def _record(
     spec: RecordingSpec, rid: str, sha: str, fmt: str, result: CaptureResult | None
 ) -> dict[str, Any]:
@@ -161,7 +168,12 @@ def _capture(
     captures: Path,
     advance: Callable[[int, int | None], None] | None,
 ) -> CaptureResult:
-    """Ingest one recording; on any error no table of it is left behind."""
+    """Ingest one recording; on any error no table of it is left behind.
+
+    Tables are closed as temporary files first (the writes that need disk space) and
+    renamed only when every one is complete, so a failure never touches the tables a
+    previous run wrote under the same names.
+    """
     constants = {"recording_id": rid, "label": spec.label, "split": spec.split,
                  "group": spec.group or rid}  # fmt: skip
     writers: dict[str, TableWriter] = {}
@@ -179,13 +191,14 @@ def _capture(
         else:
             result = capture_log(spec, fmt, config, open_writer, advance)
         for modality, writer in sorted(writers.items()):
-            writer.commit()
+            writer.close()
             result.tables[modality] = writer.rows
     except BaseException:
         for writer in writers.values():
             writer.abort()
-        _remove_tables(captures, rid)
         raise
+    for _, writer in sorted(writers.items()):
+        writer.publish()
     return result
 
 
@@ -207,14 +220,34 @@ def ingest(
     specs = discover(dataset)
     root = dataset if dataset.is_dir() else dataset.parent
     config = load_config(root, topic_overrides, ros_distro)
-    try:
-        captures.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        msg = f"{captures}: cannot create the output directory ({err.strerror})"
-        raise OutputError(msg) from None
+    with output_lock(captures):
+        summary = IngestSummary(captures)
+        summary.stale_removed = len(remove_stale_temp(captures))
+        _run(specs, config, captures, summary, keep_going, force, progress)
+    return summary
+
+
+def _run(
+    specs: list[RecordingSpec],
+    config: DatasetConfig,
+    captures: Path,
+    summary: IngestSummary,
+    keep_going: bool,
+    force: bool,
+    progress: IngestProgress | None,
+) -> None:
+    """Ingest ``specs`` in order under the folder's lock, committing after each one."""
     previous = _read_previous(captures)
-    summary = IngestSummary(captures)
+    by_source = {row["source"]: row for row in previous.values()}
+    done: dict[str, dict[str, Any]] = {}  # source → this run's row
     sources_by_id: dict[str, str] = {}
+
+    def rows() -> list[dict[str, Any]]:
+        # dataset order; a recording not reached yet keeps its previous row
+        out = [done.get(s.source) or by_source.get(s.source) for s in specs]
+        return [r for r in out if r is not None]
+
+    finished = False
     try:
         for index, spec in enumerate(specs):
             if progress:
@@ -224,16 +257,25 @@ def ingest(
             )
             summary.recordings.append(row)
             summary.status[row["recording_id"]] = status
+            done[spec.source] = row
+            if isinstance(error, InternalError):
+                summary.internal.append(row["recording_id"])
             if progress:
                 progress.recording_done(status)
             if error is not None and not keep_going:
                 raise error
+            if status != "skipped" and index < len(specs) - 1:
+                _write_recordings(captures, rows())  # progress a killed run resumes from
+        finished = True
     finally:
-        done = {r["source"] for r in summary.recordings}
-        later = {s.source for s in specs} - done  # not reached when the run stopped early
-        carried = [r for r in previous.values() if r["source"] in later]
-        _write_recordings(captures, summary.recordings + carried)
-    return summary
+        _write_recordings(captures, rows())
+        if finished or _is_recording_error(sys.exc_info()[1]):
+            _prune(captures, rows())
+
+
+def _is_recording_error(err: BaseException | None) -> bool:
+    """An error of one recording (not of the output or the process): pruning is safe."""
+    return isinstance(err, TerrainctlError) and not isinstance(err, OutputError)
 
 
 def _one(
@@ -266,11 +308,26 @@ def _one(
         advance = progress.messages_read if progress else None
         result = _capture(spec, rid, fmt, config, captures, advance)
         return _record(spec, rid, sha, fmt_name, result), "ingested", None
+    except OutputError:
+        raise  # the output cannot be written: every later recording would fail too
     except TerrainctlError as err:
-        rid = rid or recording_id(sha or f"unreadable:{spec.source}", spec)
-        row = _record(spec, rid, sha, fmt_name, None)
-        row["error"] = describe_error(err)
-        return row, "failed", err
+        return _failed_row(spec, rid, sha, fmt_name, err), "failed", err
+    except Exception as err:  # a bug or an unforeseen input: this recording fails, not the run
+        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        internal = InternalError(
+            f"{spec.path}: internal error ({type(err).__name__}: {text}); "
+            "the recording was not ingested; please report this with the file"
+        )
+        return _failed_row(spec, rid, sha, fmt_name, internal), "failed", internal
+
+
+def _failed_row(
+    spec: RecordingSpec, rid: str, sha: str, fmt_name: str, err: TerrainctlError
+) -> dict[str, Any]:
+    rid = rid or recording_id(sha or f"unreadable:{spec.source}", spec)
+    row = _record(spec, rid, sha, fmt_name, None)
+    row["error"] = describe_error(err)
+    return row
 
 
 def _spec_columns(spec: RecordingSpec, rid: str) -> dict[str, Any]:
@@ -285,13 +342,17 @@ def _spec_columns(spec: RecordingSpec, rid: str) -> dict[str, Any]:
 
 
 def _write_recordings(captures: Path, rows: list[dict[str, Any]]) -> None:
-    """Write recordings.parquet and prune tables of recordings no longer in the dataset."""
+    """Swap in a new recordings.parquet (temp file + rename)."""
+    table = pa.Table.from_pylist(rows, schema=RECORDINGS_SCHEMA)
+    write_table_atomic(table, captures / RECORDINGS_FILE)
+
+
+def _prune(captures: Path, rows: list[dict[str, Any]]) -> None:
+    """Delete the tables no row of the (already written) recordings.parquet points to."""
     keep = {r["recording_id"] for r in rows if r["error"] is None}
     for modality in MODALITIES:
         folder = captures / modality
         if folder.is_dir():
             for path in folder.glob("*.parquet"):
                 if path.stem not in keep:
-                    path.unlink()
-    table = pa.Table.from_pylist(rows, schema=RECORDINGS_SCHEMA)
-    write_table_atomic(table, captures / RECORDINGS_FILE)
+                    path.unlink(missing_ok=True)

@@ -48,11 +48,13 @@ def load_sources(
     extractors: list[str] | None,
     cache: Path,
     params: dict[str, dict[str, Any]] | None = None,
+    keep_going: bool = False,
 ) -> FeatureTable:
     """Feature tables from files, a features folder, captures or a raw dataset.
 
     For captures or a raw dataset the ``extractors`` run (with ``params``) into ``cache``,
-    reusing tables whose inputs and parameters are unchanged.
+    reusing tables whose inputs and parameters are unchanged; a raw dataset's recording
+    that fails to ingest is an error unless ``keep_going``. Zero samples is an error.
     """
     tables: list[FeatureTable] = []
     for source in sources:
@@ -62,8 +64,16 @@ def load_sources(
         if not source.is_dir():
             msg = f"{source}: no such feature table or dataset directory"
             raise DatasetError(msg)
-        tables += _from_directory(source, extractors, cache, params)
-    return join_tables(tables)
+        tables += _from_directory(source, extractors, cache, params, keep_going)
+    table = join_tables(tables)
+    if len(table) == 0:
+        why = "every recording gave no sample (see the dropped counts of `terrainctl features`)"
+        if len(tables) > 1 and all(len(t) for t in tables):
+            why = "its tables share no sample_id"
+        where = ", ".join(s.path for s in table.sources) or "the feature table"
+        msg = f"{where}: the feature table has 0 rows: {why}; nothing to learn or score"
+        raise DatasetError(msg)
+    return table
 
 
 def _from_directory(
@@ -71,6 +81,7 @@ def _from_directory(
     extractors: list[str] | None,
     cache: Path,
     params: dict[str, dict[str, Any]] | None,
+    keep_going: bool = False,
 ) -> list[FeatureTable]:
     existing = sorted(source.glob("*.parquet"))
     is_features = existing and not (source / "recordings.parquet").is_file()
@@ -86,7 +97,7 @@ def _from_directory(
         return [read_feature_table(source / f"{e}.parquet") for e in extractors]
     from terrainctl.featurize import ensure_captures, extract_features
 
-    captures = ensure_captures(source, cache)
+    captures = ensure_captures(source, cache, keep_going=keep_going)
     summaries = extract_features(captures, cache, extractors=extractors, params=params, reuse=True)
     return [read_feature_table(s.path) for s in summaries]
 
@@ -153,6 +164,7 @@ def train(
     captures: Path | None = None,
     on_split: Callable[[int, int], None] | None = None,
     cycles: int = 1,
+    keep_going: bool = False,
 ) -> TrainSummary:
     """Fit ``model`` on the sources and write ``output`` (.skops) with its card.
 
@@ -162,7 +174,7 @@ def train(
     """
     spec = model_spec(model)
     cache = output.parent / ".terrainctl-cache"
-    table = load_sources(sources, extractors=extractors, cache=cache)
+    table = load_sources(sources, extractors=extractors, cache=cache, keep_going=keep_going)
     if label_with is not None:
         table = relabel(table, label_with, captures, sources[0], cache)
     if (problem := find_nan(table)) is not None:

@@ -1,9 +1,14 @@
 """The ``terrainctl`` command line: parse options, call one library function, print.
 
-Exit codes: 0 success; 1 some recordings failed (``--keep-going``); 2 bad usage,
-configuration or dataset; 3 an unreadable, corrupt or under-delivering log, or a model
-file that is unreadable, untrusted or does not match its features; 4 an output that
-cannot be written; 5 an ``evaluate`` quality gate failed.
+Exit codes: 0 success; 1 some recordings failed (``ingest --keep-going``, or a raw
+dataset given to features / train / synth-controller without ``--keep-going``); 2 bad
+usage, configuration or dataset; 3 an unreadable, corrupt or under-delivering log, or a
+model file that is unreadable, untrusted or does not match its features; 4 an output
+that cannot be written (permissions, a full disk, another run holding the output's
+lock); 5 an ``evaluate`` quality gate failed; 70 an internal error (an unexpected
+exception: a bug; with ``--keep-going`` the other recordings are still ingested).
+
+Every path and message is printed literally (rich markup escaped), one line per error.
 """
 
 from __future__ import annotations
@@ -15,11 +20,12 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from terrainctl import __version__
-from terrainctl.errors import TerrainctlError
+from terrainctl.errors import IngestFailuresError, InternalError, TerrainctlError
 
 app = typer.Typer(
     name="terrainctl",
@@ -69,7 +75,7 @@ class _RichProgress:
 
 
 def _summary_table(summary: Any) -> Table:
-    table = Table(title=f"ingest → {summary.captures}", title_justify="left")
+    table = Table(title=escape(f"ingest → {summary.captures}"), title_justify="left")
     table.add_column("recording", overflow="fold")
     table.add_column("label")
     table.add_column("format")
@@ -82,8 +88,8 @@ def _summary_table(summary: Any) -> Table:
         tables = " ".join(f"{m}:{n}" for m, n in (row["tables"] or []))
         span = f"{row['duration_s']:.1f}s" if row["duration_s"] is not None else ""
         table.add_row(
-            row["source"],
-            row["label"] or "",
+            escape(row["source"]),
+            escape(row["label"] or ""),
             row["format"],
             status,
             str(row["n_messages"]),
@@ -162,9 +168,23 @@ def ingest(
         n = summary.counts()
         out.print(f"{n['ingested']} ingested, {n['skipped']} unchanged, {n['failed']} failed")
     for row in summary.failed:
-        err.print(f"[red]error:[/red] {row['error']}", highlight=False, soft_wrap=True)
+        error_line(row["error"])
+    if summary.internal:
+        raise typer.Exit(InternalError.exit_code)
     if summary.failed:
         raise typer.Exit(1)
+
+
+def error_line(text: str) -> None:
+    """``error: TEXT`` on stderr, TEXT printed literally (paths may hold ``[...]``)."""
+    err.print(f"[red]error:[/red] {escape(text)}", highlight=False, soft_wrap=True)
+
+
+def report_skipped(skipped: list[dict[str, str]]) -> None:
+    """The recordings a --keep-going run went on without, one line each on stderr."""
+    for s in skipped:
+        line = f"skipped {s['source']}, which failed to ingest: {s['error']}"
+        err.print(f"[yellow]{escape(line)}[/yellow]", highlight=False, soft_wrap=True)
 
 
 def synth_dataset(
@@ -202,7 +222,7 @@ def synth_dataset(
                "format": fmt, "files": summary.files}  # fmt: skip
         sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
         return
-    table = Table(title=f"synth-dataset {preset} → {out_dir}", title_justify="left")
+    table = Table(title=escape(f"synth-dataset {preset} → {out_dir}"), title_justify="left")
     for column in ("label", "split", "recordings", "messages"):
         table.add_column(
             column, justify="right" if column in {"recordings", "messages"} else "left"
@@ -214,7 +234,7 @@ def synth_dataset(
     for (label, split), counts in sorted(groups.items()):
         table.add_row(label, split, str(len(counts)), str(sum(counts)))
     out.print(table)
-    out.print(f"{len(summary.files)} recordings, manifest: {summary.manifest}")
+    out.print(escape(f"{len(summary.files)} recordings, manifest: {summary.manifest}"))
 
 
 app.command("synth-dataset")(synth_dataset)
@@ -235,6 +255,13 @@ def features(
         Path | None, typer.Option("--config", help="features.toml with per-extractor parameters.")
     ] = None,
     jobs: Annotated[int, typer.Option("--jobs", help="Recordings processed in parallel.")] = 1,
+    keep_going: Annotated[
+        bool,
+        typer.Option(
+            "--keep-going",
+            help="Given a raw dataset: go on without the recordings that fail to ingest.",
+        ),
+    ] = False,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -250,7 +277,7 @@ def features(
     columns = (TextColumn("{task.description}"), TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
         task = bars.add_task("features", total=None)
-        captures = ensure_captures(source, output)
+        captures = ensure_captures(source, output, keep_going=keep_going)
 
         def show(name: str, n: int) -> None:
             bars.update(task, description=f"{name} over {n} recordings")
@@ -258,13 +285,16 @@ def features(
         summaries = extract_features(
             captures, output, extractors=extractor, params=params, jobs=jobs, on_extractor=show
         )
+    if summaries:
+        report_skipped(summaries[0].skipped)
     if as_json:
         doc = [{"extractor": s.name, "path": str(s.path), "recordings": s.recordings,
-                "samples": s.samples, "features": s.features, "dropped": dict(s.dropped)}
+                "samples": s.samples, "features": s.features, "dropped": dict(s.dropped),
+                "skipped": s.skipped}
                for s in summaries]  # fmt: skip
         sys.stdout.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
         return
-    table = Table(title=f"features → {output}", title_justify="left")
+    table = Table(title=escape(f"features → {output}"), title_justify="left")
     for column in ("extractor", "recordings", "samples", "features", "dropped"):
         table.add_column(column, justify="left" if column in {"extractor", "dropped"} else "right")
     for s in summaries:
@@ -285,13 +315,36 @@ from terrainctl.cli import fuse as _fuse  # noqa: E402
 from terrainctl.cli import control as _control  # noqa: E402
 from terrainctl.cli import simulate as _simulate  # noqa: E402
 
-__all__ = ["_control", "_fuse", "_learn", "_simulate", "app", "json_out", "main"]
+__all__ = [
+    "_control", "_fuse", "_learn", "_simulate", "app", "error_line", "json_out", "main",
+    "report_skipped",
+]  # fmt: skip
 
 
 def main() -> None:
-    """Console-script entry point: TerrainctlError → one line on stderr and its exit code."""
+    """Console-script entry point: TerrainctlError → one line on stderr and its exit code.
+
+    Any other exception is an internal error: one line naming its type, exit code 70
+    (``TERRAINCTL_TRACEBACK=1`` shows the traceback instead).
+    """
+    import os
+
     try:
         app()
-    except TerrainctlError as error:
-        err.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
+    except IngestFailuresError as error:
+        for line in error.lines:
+            error_line(line)
+        error_line(str(error))
         sys.exit(error.exit_code)
+    except TerrainctlError as error:
+        error_line(str(error))
+        sys.exit(error.exit_code)
+    except Exception as error:  # a bug: still one line and a distinct exit code
+        if os.environ.get("TERRAINCTL_TRACEBACK"):
+            raise
+        text = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        error_line(
+            f"internal error ({type(error).__name__}: {text}); please report it "
+            "(TERRAINCTL_TRACEBACK=1 shows the traceback)"
+        )
+        sys.exit(InternalError.exit_code)

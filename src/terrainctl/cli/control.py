@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli import app, json_out, out
@@ -43,6 +44,13 @@ def synth_controller(
         Path | None,
         typer.Option("--energy", help="energy.parquet: states are gaits, least J/cm per terrain."),
     ] = None,
+    keep_going: Annotated[
+        bool,
+        typer.Option(
+            "--keep-going",
+            help="Given a raw dataset: go on without the recordings that fail to ingest.",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print controller.json.")] = False,
 ) -> None:
     """Eq. 9 speed per terrain, the DES supervisor (Eqs. 10-12) checked and synthesised with faudes.
@@ -76,6 +84,7 @@ def synth_controller(
         initial=initial,
         captures=captures,
         step_event=step_event,
+        keep_going=keep_going,
     )
     _print_supervisor(summary, f"v_lift {lift:g}", events, output, as_json)
 
@@ -124,10 +133,10 @@ def _print_supervisor(summary: Any, what: str, events: str, output: Path, as_jso
         highlight=False,
     )
     if summary.synthesis.explanation:
-        out.print(f"[yellow]{summary.synthesis.explanation}[/yellow]")
+        out.print(f"[yellow]{escape(summary.synthesis.explanation)}[/yellow]")
     for note in summary.notes:
-        out.print(f"[yellow]{note}[/yellow]")
-    out.print(f"wrote {', '.join(summary.files)} in {output}", highlight=False)
+        out.print(f"[yellow]{escape(note)}[/yellow]")
+    out.print(escape(f"wrote {', '.join(summary.files)} in {output}"), highlight=False)
 
 
 def _locomotion_chart(name: str, output: Path, as_json: bool) -> None:
@@ -208,6 +217,6 @@ def energy(
         view.add_row(t, *joules, *per_cm, cheapest[t])
     out.print(view)
     for source, why in table.skipped.items():
-        out.print(f"[yellow]skipped {source}: {why}[/yellow]")
+        out.print(f"[yellow]{escape(f'skipped {source}: {why}')}[/yellow]")
     if output is not None:
-        out.print(f"wrote {output}")
+        out.print(escape(f"wrote {output}"))

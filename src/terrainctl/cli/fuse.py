@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli import app, json_out, out
@@ -81,7 +82,7 @@ def fuse(
         json_out(asdict(result))
         return
     for flag in result.flags:
-        out.print(f"[yellow]{flag}[/yellow]")
+        out.print(f"[yellow]{escape(flag)}[/yellow]")
     unpaired = ", ".join(f"{n}: {k}" for n, k in result.unpaired.items() if k)
     out.print(
         f"{' + '.join(result.names)} · split {result.split} · {result.n_samples} paired samples"
@@ -122,7 +123,7 @@ def fuse(
             )
         out.print(table)
     if result.written:
-        out.print(f"wrote {result.written['path']} ({result.written['rule']} rule)")
+        out.print(escape(f"wrote {result.written['path']} ({result.written['rule']} rule)"))
 
 
 def _rules_table(rules: dict[str, dict[str, float]], title: str) -> Table:

@@ -7,10 +7,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from terrainctl.cli import app, err, json_out, out
+from terrainctl.cli import app, err, json_out, out, report_skipped
 from terrainctl.errors import ConfigError, QualityGateError
 
 
@@ -94,6 +95,13 @@ def train(
     captures: Annotated[
         Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
     ] = None,
+    keep_going: Annotated[
+        bool,
+        typer.Option(
+            "--keep-going",
+            help="Given a raw dataset: go on without the recordings that fail to ingest.",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the model card as JSON.")] = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
@@ -132,14 +140,20 @@ def train(
             label_with=label_with,
             captures=captures,
             cycles=cycles,
+            keep_going=keep_going,
             on_split=lambda i, n: bars.update(task, description="repeats", completed=i, total=n),
         )
     card = summary.card
+    skipped = {s["source"]: s for t in card["features"]["tables"]
+               for s in t.get("skipped_recordings", [])}  # fmt: skip
+    report_skipped(list(skipped.values()))
     if as_json:
         json_out(card)
         return
     table = Table(
-        title=f"train {card['model']} → {summary.model}", title_justify="left", show_header=False
+        title=escape(f"train {card['model']} → {summary.model}"),
+        title_justify="left",
+        show_header=False,
     )
     table.add_column("what")
     table.add_column("value", overflow="fold")
@@ -193,7 +207,7 @@ def train(
             f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}{multi}; {rates}",
         )
     table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
-    table.add_row("card", str(summary.card_path))
+    table.add_row("card", escape(str(summary.card_path)))
     out.print(table)
 
 
@@ -210,7 +224,7 @@ def confusion_table(report: dict[str, Any]) -> Table:
         cells = [
             f"[bold]{v}[/bold]" if j == i else (str(v) if v else "·") for j, v in enumerate(row)
         ]
-        table.add_row(f"{i + 1} {classes[i]}", *cells, f"{recall:.2f}")
+        table.add_row(escape(f"{i + 1} {classes[i]}"), *cells, f"{recall:.2f}")
     precision = [
         f".{round(100 * report['per_class'][c]['precision']):02d}"
         if report["per_class"][c]["precision"] < 1

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli import app, json_out, out
@@ -183,7 +184,7 @@ def simulate(
             )
         out.print(dist)
     if output is not None:
-        out.print(f"wrote {output}")
+        out.print(escape(f"wrote {output}"))
 
 
 def _locomotion_replay(

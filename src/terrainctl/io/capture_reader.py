@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from terrainctl.errors import DatasetError
@@ -31,15 +32,42 @@ def read_recordings(captures: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         msg = f"{captures}: no recordings.parquet; run `terrainctl ingest` into it first"
         raise DatasetError(msg)
-    rows: list[dict[str, Any]] = pq.read_table(path).to_pylist()
+    try:
+        rows: list[dict[str, Any]] = pq.read_table(path).to_pylist()
+    except (OSError, pa.ArrowException) as err:
+        raise _unreadable(path, err) from None
+    if rows and "recording_id" not in rows[0]:
+        msg = f"{path}: not a terrainctl recordings table; re-run `terrainctl ingest`"
+        raise DatasetError(msg)
     return rows
+
+
+def _unreadable(path: Path, err: Exception) -> DatasetError:
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    msg = f"{path}: cannot be read ({text}); re-run `terrainctl ingest --force` into its folder"
+    return DatasetError(msg)
+
+
+def check_tables(captures: Path, row: dict[str, Any]) -> None:
+    """Every table ``row`` of recordings.parquet lists must exist (DatasetError if not)."""
+    for modality, n in row["tables"] or []:
+        path = captures / modality / f"{row['recording_id']}.parquet"
+        if n and not path.is_file():
+            msg = (
+                f"{path}: listed in recordings.parquet for {row['source']} ({n} rows) but "
+                "missing; re-run `terrainctl ingest` into the folder"
+            )
+            raise DatasetError(msg)
 
 
 def _table(captures: Path, modality: str, rid: str, columns: list[str] | None = None) -> Any:
     path = captures / modality / f"{rid}.parquet"
     if not path.is_file():
         return None
-    table = pq.read_table(path, columns=columns)
+    try:
+        table = pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowException) as err:
+        raise _unreadable(path, err) from None
     if table.num_rows == 0:
         return None
     return table.sort_by([("t_ns", "ascending")]) if "t_ns" in table.column_names else table
@@ -126,6 +154,7 @@ def _intrinsics(captures: Path, rid: str) -> Intrinsics | None:
 def read_recording(captures: Path, row: dict[str, Any], needs: tuple[str, ...]) -> RecordingData:
     """The captures of recording ``row`` (from recordings.parquet) that ``needs`` names."""
     rid = row["recording_id"]
+    check_tables(captures, row)
     signals: dict[str, Signal] = {}
     for modality in ("ft", "imu", "joints"):
         if modality in needs and (sig := _signal(captures, modality, rid)) is not None:

@@ -167,7 +167,9 @@ def discover(root: Path) -> list[RecordingSpec]:
     if not root.exists():
         msg = f"{root}: no such file or directory"
         raise DatasetError(msg)
-    if root.is_file() or (root / "metadata.yaml").is_file():
+    if not root.is_dir():
+        return [RecordingSpec(path=root, source=root.name)]  # a file: detect_format judges it
+    if (root / "metadata.yaml").is_file():
         return [RecordingSpec(path=root, source=root.name)]
     if (root / "manifest.toml").is_file():
         return _from_manifest(root, _manifest_toml(root / "manifest.toml"), root / "manifest.toml")
@@ -202,7 +204,9 @@ def _walk_logs(directory: Path) -> list[Path]:
                 found.append(child)
             else:
                 found.extend(_walk_logs(child))
-        elif child.suffix in LOG_SUFFIXES or sniff_format(child) is not None:
+        elif child.suffix in LOG_SUFFIXES:
+            found.append(child)  # a FIFO or device so named fails as its recording, unopened
+        elif child.is_file() and sniff_format(child) is not None:
             found.append(child)
     return found
 

@@ -38,9 +38,11 @@ class TableInfo:
     params: dict[str, Any]
     feature_names_sha256: str
     n_features: int
+    skipped: list[dict[str, str]] = field(default_factory=list)  # failed at ingest
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        extra = {"skipped_recordings": self.skipped} if self.skipped else {}
+        return extra | {
             "path": self.path,
             "extractor": self.extractor,
             "extractor_version": self.extractor_version,
@@ -126,6 +128,7 @@ def read_feature_table(path: Path) -> FeatureTable:
         json.loads(meta.get("terrainctl.params", "{}")),
         names_sha256(names),
         len(names),
+        json.loads(meta.get("terrainctl.skipped_recordings", "[]")),
     )
     return FeatureTable(np.asarray(matrix, dtype=np.float64), names, keys, [info])
 

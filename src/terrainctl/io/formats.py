@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import stat
 from enum import StrEnum
 from pathlib import Path
 
@@ -31,6 +32,7 @@ def sniff_format(path: Path) -> Format | None:
     """
     if path.is_dir():
         return Format.ROS2_DIR if (path / "metadata.yaml").is_file() else None
+    _require_regular(path)
     try:
         with path.open("rb") as stream:
             head = stream.read(16)
@@ -46,6 +48,23 @@ def sniff_format(path: Path) -> Format | None:
     if head.startswith(PARQUET_MAGIC):
         return Format.PARQUET
     return None
+
+
+_KINDS = {stat.S_IFIFO: "a FIFO (named pipe)", stat.S_IFCHR: "a character device",
+          stat.S_IFBLK: "a block device", stat.S_IFSOCK: "a socket"}  # fmt: skip
+
+
+def _require_regular(path: Path) -> None:
+    """Refuse, without opening it, anything that is not a regular file (a FIFO would block)."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as err:
+        msg = f"{path}: cannot be read ({err.strerror})"
+        raise ReaderError(msg) from None
+    if not stat.S_ISREG(mode):
+        kind = _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+        msg = f"{path}: is {kind}, not a log file; copy the log to a regular file"
+        raise ReaderError(msg)
 
 
 LOG_SUFFIXES = frozenset({".bag", ".db3", ".mcap", ".parquet"})

@@ -101,6 +101,9 @@ def walk_chunk(buf: bytes) -> tuple[NDArray[np.int64], list[tuple[int, bytes]]]:
             msg = "chunk ends inside a record header"
             raise ValueError(msg)
         opcode, length = unpack(buf, pos)
+        if opcode == 0:
+            msg = f"chunk record at byte {pos} has opcode 0x00, which MCAP reserves"
+            raise ValueError(msg)
         if pos + 9 + length > end:
             msg = "chunk record runs past the chunk end"
             raise ValueError(msg)
@@ -159,6 +162,9 @@ def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
             msg = f"file ends at byte {pos} before the MCAP footer (truncated)"
             raise ValueError(msg)
         opcode, length = header.unpack(head)
+        if opcode == 0:  # reserved: zeros where records belong (a sparse or zeroed file)
+            msg = f"record at byte {pos} has opcode 0x00, which MCAP reserves (zeroed data)"
+            raise ValueError(msg)
         if pos + 9 + length > size:
             msg = f"record at byte {pos} claims {length} bytes, past the end of the file"
             raise ValueError(msg)

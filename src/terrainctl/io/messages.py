@@ -20,17 +20,60 @@ from terrainctl.errors import MessageError
 Row = dict[str, Any]
 
 
-def _array(value: Any, dtype: type | str = np.float64) -> NDArray[Any]:
-    return np.asarray(value if value is not None else [], dtype=dtype)
+INT64_MAX = 2**63 - 1
+
+
+def _array(value: Any, dtype: type | str = np.float64, name: str = "") -> NDArray[Any]:
+    try:
+        array = np.asarray(value if value is not None else [], dtype=dtype)
+    except (TypeError, ValueError, OverflowError):
+        msg_ = f"field {name!r} is {_shown(value)}; expected a list of numbers"
+        raise MessageError(msg_) from None
+    if array.ndim != 1:
+        msg_ = f"field {name!r} has shape {array.shape}; expected a flat list of numbers"
+        raise MessageError(msg_)
+    return array
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return (
+        f"{text[:40]}... ({type(value).__name__})"
+        if len(text) > 40
+        else f"{text} ({type(value).__name__})"
+    )
+
+
+def number(value: Any, name: str) -> float:
+    """A float field; a string, None or a list is an error naming the field."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        msg_ = f"field {name!r} is {_shown(value)}; expected a number"
+        raise MessageError(msg_)
+    return float(value)
+
+
+def integer(value: Any, name: str, lo: int, hi: int) -> int:
+    """An integer field inside [lo, hi] (the range of its table column)."""
+    whole_float = isinstance(value, float | np.floating) and float(value).is_integer()
+    if (isinstance(value, bool) or not isinstance(value, int | np.integer)) and not whole_float:
+        msg_ = f"field {name!r} is {_shown(value)}; expected an integer"
+        raise MessageError(msg_)
+    whole = int(value)
+    if not lo <= whole <= hi:
+        msg_ = f"field {name!r} is {whole}; expected an integer in [{lo}, {hi}]"
+        raise MessageError(msg_)
+    return whole
 
 
 def stamp_ns(msg: Any) -> int:
-    """Header stamp of ``msg`` in int ns (ROS2 ``nanosec`` or ROS1 ``nsec``)."""
+    """Header stamp of ``msg`` in int ns (ROS2 ``nanosec`` or ROS1 ``nsec``), int64-checked."""
     stamp = msg.header.stamp
     nsec = getattr(stamp, "nanosec", None)
+    nsec_name = "header.stamp.nanosec"
     if nsec is None:
-        nsec = stamp.nsec
-    return int(stamp.sec) * 1_000_000_000 + int(nsec)
+        nsec, nsec_name = stamp.nsec, "header.stamp.nsec"
+    sec = integer(stamp.sec, "header.stamp.sec", -(2**62) // 10**9, (2**62) // 10**9)
+    return sec * 1_000_000_000 + integer(nsec, nsec_name, 0, 2**32 - 1)
 
 
 def header_fields(msg: Any, log_time_ns: int) -> Row:
@@ -38,35 +81,47 @@ def header_fields(msg: Any, log_time_ns: int) -> Row:
     header = getattr(msg, "header", None)
     if header is None:
         return {"t_ns": log_time_ns, "frame_id": ""}
-    return {"t_ns": stamp_ns(msg), "frame_id": str(header.frame_id)}
+    frame = header.frame_id
+    if not isinstance(frame, str):
+        msg_ = f"field 'header.frame_id' is {_shown(frame)}; expected a string"
+        raise MessageError(msg_)
+    return {"t_ns": stamp_ns(msg), "frame_id": frame}
 
 
 def wrench_row(msg: Any) -> Row:
     """WrenchStamped or Wrench → fx..tz in N and N·m."""
-    w = getattr(msg, "wrench", msg)
-    f, t = w.force, w.torque
-    return {"fx": f.x, "fy": f.y, "fz": f.z, "tx": t.x, "ty": t.y, "tz": t.z}
+    w = msg.wrench if hasattr(msg, "header") else getattr(msg, "wrench", msg)
+    row: Row = {}
+    for part in ("force", "torque"):
+        vector = getattr(w, part)
+        for axis in "xyz":
+            row[f"{part[0]}{axis}"] = number(getattr(vector, axis), f"{part}.{axis}")
+    return row
 
 
 def imu_row(msg: Any) -> Row:
     """Imu → orientation quaternion, angular velocity (rad/s), acceleration (m/s²), covariances."""
-    q, g, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-    return {
-        "qx": q.x, "qy": q.y, "qz": q.z, "qw": q.w,
-        "gx": g.x, "gy": g.y, "gz": g.z,
-        "ax": a.x, "ay": a.y, "az": a.z,
-        "orientation_cov": _array(msg.orientation_covariance).tolist(),
-        "angular_velocity_cov": _array(msg.angular_velocity_covariance).tolist(),
-        "linear_acceleration_cov": _array(msg.linear_acceleration_covariance).tolist(),
-    }  # fmt: skip
+    row: Row = {}
+    for prefix, part, axes in (("q", "orientation", "xyzw"), ("g", "angular_velocity", "xyz"),
+                               ("a", "linear_acceleration", "xyz")):  # fmt: skip
+        vector = getattr(msg, part)
+        for axis in axes:
+            row[prefix + axis] = number(getattr(vector, axis), f"{part}.{axis}")
+    for part in ("orientation", "angular_velocity", "linear_acceleration"):
+        name = f"{part}_covariance"
+        row[f"{part}_cov"] = _array(getattr(msg, name), name=name).tolist()
+    return row
 
 
 def joints_row(msg: Any) -> Row:
     """JointState → per-joint lists; each list may be empty, as ROS allows."""
-    names = [str(n) for n in msg.name]
+    names = list(msg.name)
+    if not all(isinstance(n, str) for n in names):
+        msg_ = f"field 'name' is {_shown(names)}; expected a list of strings"
+        raise MessageError(msg_)
     row: Row = {"name": names}
     for key in ("position", "velocity", "effort"):
-        values = _array(getattr(msg, key)).tolist()
+        values = _array(getattr(msg, key), name=key).tolist()
         if values and len(values) != len(names):
             msg_ = f"JointState has {len(names)} names but {len(values)} {key} values"
             raise MessageError(msg_)
@@ -81,13 +136,17 @@ def camera_info_row(msg: Any) -> Row:
         value = getattr(msg, name, None)
         if value is None:
             value = getattr(msg, name.upper())
-        values: list[float] = _array(value).tolist()
+        values: list[float] = _array(value, name=name).tolist()
         return values
 
+    model = msg.distortion_model
+    if not isinstance(model, str):
+        msg_ = f"field 'distortion_model' is {_shown(model)}; expected a string"
+        raise MessageError(msg_)
     return {
-        "height": int(msg.height),
-        "width": int(msg.width),
-        "distortion_model": str(msg.distortion_model),
+        "height": integer(msg.height, "height", 0, 2**31 - 1),
+        "width": integer(msg.width, "width", 0, 2**31 - 1),
+        "distortion_model": model,
         "d": field("d"),
         "k": field("k"),
         "r": field("r"),
@@ -97,7 +156,11 @@ def camera_info_row(msg: Any) -> Row:
 
 def gait_row(msg: Any) -> Row:
     """terrainctl_msgs/GaitEvent → event name, step/cycle index, leg (-1 = body)."""
-    return {"event": str(msg.event), "index": int(msg.index), "leg": int(msg.leg)}
+    return {
+        "event": str(msg.event),
+        "index": integer(msg.index, "index", -(2**63), INT64_MAX),
+        "leg": integer(msg.leg, "leg", -(2**31), 2**31 - 1),
+    }
 
 
 # encoding → (dtype, channels)
@@ -118,7 +181,9 @@ def image_pixels(msg: Any) -> NDArray[Any]:
         raise MessageError(msg_)
     kind, channels = IMAGE_ENCODINGS[encoding]
     dtype = np.dtype(kind).newbyteorder(">" if msg.is_bigendian else "<")
-    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    height = integer(msg.height, "height", 0, 2**31 - 1)
+    width = integer(msg.width, "width", 0, 2**31 - 1)
+    step = integer(msg.step, "step", 0, 2**31 - 1)
     data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data,
                          dtype=np.uint8)  # fmt: skip
     row_bytes = width * channels * dtype.itemsize

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrainctl.errors import MessageError
+from terrainctl.io.messages import integer
 
 # sensor_msgs/PointField datatype → numpy kind
 POINTFIELD_TYPES: dict[int, str] = {
@@ -30,20 +31,23 @@ def cloud_points(msg: Any) -> tuple[NDArray[np.float32], int]:
         have = ", ".join(fields) or "none"
         msg_ = f"PointCloud2 has no {'/'.join(missing)} field (fields: {have})"
         raise MessageError(msg_)
-    step, row_step = int(msg.point_step), int(msg.row_step)
-    height, width = int(msg.height), int(msg.width)
+    step = integer(msg.point_step, "point_step", 0, 2**31 - 1)
+    row_step = integer(msg.row_step, "row_step", 0, 2**31 - 1)
+    height = integer(msg.height, "height", 0, 2**31 - 1)
+    width = integer(msg.width, "width", 0, 2**31 - 1)
     order = ">" if msg.is_bigendian else "<"
     names: list[str] = []
     formats: list[str] = []
     offsets: list[int] = []
     for axis in "xyz":
         field = fields[axis]
-        kind = POINTFIELD_TYPES.get(int(field.datatype))
+        kind = POINTFIELD_TYPES.get(integer(field.datatype, f"fields.{axis}.datatype", 0, 255))
         if kind is None:
             msg_ = f"PointCloud2 field {axis!r} has unknown datatype {field.datatype}"
             raise MessageError(msg_)
         size = np.dtype(kind).itemsize
-        if int(field.offset) + size > step:
+        offset = integer(field.offset, f"fields.{axis}.offset", 0, 2**31 - 1)
+        if offset + size > step:
             msg_ = (
                 f"PointCloud2 field {axis!r} (offset {field.offset}, {size} bytes) lies "
                 f"outside point_step {step}"
@@ -51,7 +55,7 @@ def cloud_points(msg: Any) -> tuple[NDArray[np.float32], int]:
             raise MessageError(msg_)
         names.append(axis)
         formats.append(order + kind)
-        offsets.append(int(field.offset))
+        offsets.append(offset)
     if row_step < width * step:
         msg_ = (
             f"PointCloud2 row_step {row_step} is smaller than width x point_step = {width * step}"

@@ -9,10 +9,13 @@ topics become ``depth`` (16UC1 / 32FC1), ``confidence`` (a name containing
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+import pyarrow as pa
 from numpy.typing import NDArray
 
 from terrainctl.errors import MessageError
@@ -41,12 +44,49 @@ TOPIC_MODALITIES = (
 BULK_BATCH = 8192
 
 
-def _message_error(path: Path, raw: RawMessage, err: MessageError) -> MessageError:
+# what a converter raises when a message lacks a field or holds a value of another type
+CONVERSION_ERRORS = (
+    AttributeError, KeyError, IndexError, TypeError, ValueError, OverflowError, pa.ArrowException,
+)  # fmt: skip
+
+
+def _message_error(path: Path, raw: RawMessage, err: Exception) -> MessageError:
     text = (
         f"{path}: topic {raw.channel.topic} ({raw.channel.msgtype}), message at log time "
-        f"{raw.log_time_ns} ns: {err}"
+        f"{raw.log_time_ns} ns: {_what(err, raw.channel.msgtype)}"
     )
     return MessageError(text)
+
+
+def _what(err: Exception, msgtype: str) -> str:
+    """What is wrong with one message, from the exception its conversion raised."""
+    if isinstance(err, MessageError):
+        return str(err)
+    if isinstance(err, AttributeError) and getattr(err, "name", None):
+        return (
+            f"field {err.name!r} is missing; expected a {msgtype} with the standard fields "
+            "(the stored definition or the message itself differs)"
+        )
+    if isinstance(err, KeyError) and err.args:
+        return f"field {err.args[0]!r} is missing; expected a {msgtype} with the standard fields"
+    text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    return (
+        f"a field does not hold what a {msgtype} holds ({type(err).__name__}: {text}); "
+        "the stored definition or the message itself differs from the standard one"
+    )
+
+
+@contextmanager
+def message_boundary(path: Path, raw: RawMessage) -> Iterator[None]:
+    """Turn any conversion failure of ``raw`` into its one-line MessageError."""
+    try:
+        yield
+    except MessageError as err:
+        if str(err).startswith(f"{path}: "):
+            raise  # already names the file and topic (from the decoder)
+        raise _message_error(path, raw, err) from None
+    except CONVERSION_ERRORS as err:
+        raise _message_error(path, raw, err) from None
 
 
 class Handler(ABC):
@@ -56,11 +96,9 @@ class Handler(ABC):
         self.path, self.decoder, self.writer = path, decoder, writer
 
     def add(self, raw: RawMessage) -> None:
-        msg = self.decoder.decode(raw.channel, raw.data)
-        try:
+        with message_boundary(self.path, raw):
+            msg = self.decoder.decode(raw.channel, raw.data)
             row = self.convert(msg, raw)
-        except MessageError as err:
-            raise _message_error(self.path, raw, err) from None
         if row is not None:
             self.writer.add(row)
 
@@ -97,8 +135,8 @@ class CloudHandler(Handler):
             "n_points": len(points),
             "n_dropped": dropped,
             "points": points,
-            "source_height": int(msg.height),
-            "source_width": int(msg.width),
+            "source_height": conv.integer(msg.height, "height", 0, 2**31 - 1),
+            "source_width": conv.integer(msg.width, "width", 0, 2**31 - 1),
         }
 
 
@@ -180,11 +218,9 @@ class BulkHandler(Handler):
         rows = []
         for data, t in zip(datas, times.tolist(), strict=True):
             raw = RawMessage(self.channel, t, data)
-            msg = self.decoder.decode(self.channel, data)
-            try:
+            with message_boundary(self.path, raw):
+                msg = self.decoder.decode(self.channel, data)
                 rows.append(self._keys(msg, raw) | self.func(msg))
-            except MessageError as err:
-                raise _message_error(self.path, raw, err) from None
         self._push({name: [r[name] for r in rows] for name in rows[0]}, len(rows))
 
     def _push_batch(self, batch: Batch, log_times: NDArray[np.int64]) -> None:
@@ -319,4 +355,5 @@ class ConfidenceHandler(Handler):
         self.pairer = pairer
 
     def convert(self, msg: Any, raw: RawMessage) -> None:
-        self.pairer.add_confidence(conv.stamp_ns(msg), conv.image_pixels(msg))
+        stamp, pixels = conv.stamp_ns(msg), conv.image_pixels(msg)
+        self.pairer.add_confidence(stamp, pixels)

@@ -114,8 +114,37 @@ class Ros1Source(_Base):
                 )
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
             self.index_counts = counts
-            for conn, timestamp, data in reader.messages():
-                yield RawMessage(channels[conn.id], int(timestamp), bytes(data))
+            try:
+                for conn, timestamp, data in reader.messages():
+                    yield RawMessage(channels[conn.id], int(timestamp), bytes(data))
+            except Exception as err:
+                raise ReaderError(_ros1_chunk_error(self.path, reader, err)) from err
+
+
+def _ros1_chunk_error(path: Path, reader: Any, err: Exception) -> str:
+    """Name the first chunk that does not decompress (bz2 / lz4), else describe ``err``."""
+    from rosbags.rosbag1.reader import decompressors
+
+    codecs = {id(func): name for name, func in decompressors.items()}
+    for pos, chunk in sorted(getattr(reader, "chunks", {}).items()):
+        codec = codecs.get(id(chunk.decompressor), "none")
+        if codec == "none":
+            continue
+        try:
+            reader.bio.seek(chunk.datapos)
+            chunk.decompressor(reader.bio.read(chunk.datasize))
+        except Exception as inner:  # the codec's own error
+            text = str(inner).strip().splitlines()[0] if str(inner).strip() else ""
+            return (
+                f"{path}: {codec} chunk at offset {pos} does not decompress "
+                f"({type(inner).__name__}: {text}); the file is corrupt, re-copy or re-record it"
+            )
+    if isinstance(err, AssertionError):
+        return (
+            f"{path}: cannot be read, the file looks corrupt (the message index does not "
+            "match the chunk data); re-copy or re-record it"
+        )
+    return _describe(path, err)
 
 
 class McapSource(_Base):
@@ -221,7 +250,10 @@ class Sqlite3Source(_Base):
     format = Format.SQLITE3
 
     def _items(self) -> Iterator[RawMessage | ChunkMessages]:
-        uri = f"file:{self.path.resolve()}?mode=ro&immutable=1"
+        from urllib.parse import quote
+
+        # quoted: %, # and ? are ordinary characters of a file name; read-only, never created
+        uri = f"file:{quote(str(self.path.resolve()))}?mode=ro&immutable=1"
         conn = sqlite3.connect(uri, uri=True)
         try:
             tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master")}
@@ -292,14 +324,48 @@ class Ros2DirSource(_Base):
             topic = entry["topic_metadata"]["name"]
             counts[topic] = counts.get(topic, 0) + int(entry.get("message_count", 0))
         self.index_counts = counts
-        for rel in info.get("relative_file_paths") or []:
-            storage = self.path / rel
-            if not storage.is_file():
-                msg = f"{self.path}: metadata.yaml lists storage file {rel!r}, which is missing"
-                raise ReaderError(msg)
+        for storage in _storage_files(self.path, info.get("relative_file_paths") or []):
             reader = open_source(storage)
             with reader:
                 yield from reader.items()
+
+
+def _storage_files(bag: Path, listed: Any) -> list[Path]:
+    """The storage files ``metadata.yaml`` lists: each once, inside the bag, regular files.
+
+    A file outside the bag would not be part of the content hash, so a change to it
+    would go unnoticed by the next run; a file listed twice would be read twice.
+    """
+    where = f"{bag}/metadata.yaml"
+    if not isinstance(listed, list) or not all(isinstance(r, str) for r in listed):
+        msg = f"{where}: relative_file_paths is not a list of file names"
+        raise ReaderError(msg)
+    root = bag.resolve()
+    seen: dict[Path, str] = {}
+    out: list[Path] = []
+    for rel in listed:
+        storage = (bag / rel).resolve()
+        if Path(rel).is_absolute() or not storage.is_relative_to(root) or storage == root:
+            msg = (
+                f"{where}: relative_file_paths entry {rel!r} points outside the bag directory; "
+                "move the storage file into the bag and list it by its name"
+            )
+            raise ReaderError(msg)
+        if storage in seen:
+            msg = (
+                f"{where}: relative_file_paths lists {rel!r} twice (also as {seen[storage]!r}); "
+                "list each storage file once"
+            )
+            raise ReaderError(msg)
+        seen[storage] = rel
+        if not storage.exists():
+            msg = f"{bag}: metadata.yaml lists storage file {rel!r}, which is missing"
+            raise ReaderError(msg)
+        if not storage.is_file():
+            msg = f"{bag}: metadata.yaml lists storage file {rel!r}, which is not a regular file"
+            raise ReaderError(msg)
+        out.append(bag / rel)
+    return out
 
 
 def _read_metadata(path: Path) -> dict[str, Any]:

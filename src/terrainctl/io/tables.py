@@ -9,6 +9,7 @@ only when complete.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -20,7 +21,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from terrainctl import __version__
-from terrainctl.errors import OutputError
+from terrainctl.errors import MessageError, OutputError
 
 F64 = pa.float64()
 F64_LIST = pa.list_(pa.float64())
@@ -190,13 +191,18 @@ class TableWriter:
         """Append ``n`` rows given as whole columns (numpy arrays or lists)."""
         if self._buffered:
             self.flush()
-        arrays = []
-        for field in self.schema:
-            if field.name in self.constants:
-                arrays.append(_constant(self.constants[field.name], field.type, n))
-            else:
-                arrays.append(_column_array(columns[field.name], field.type))
-        self._write(pa.Table.from_arrays(arrays, schema=self.schema))
+        try:
+            arrays = []
+            for field in self.schema:
+                if field.name in self.constants:
+                    arrays.append(_constant(self.constants[field.name], field.type, n))
+                else:
+                    arrays.append(_column_array(columns[field.name], field.type))
+            table = pa.Table.from_arrays(arrays, schema=self.schema)
+        except (pa.ArrowException, OverflowError, TypeError, ValueError) as err:
+            msg = f"a column does not convert to its table type ({type(err).__name__}: {err})"
+            raise MessageError(msg) from None
+        self._write(table)
         self.rows += n
 
     def flush(self) -> None:
@@ -211,36 +217,80 @@ class TableWriter:
             elif pa.types.is_large_binary(field.type):
                 arrays.append(_payload_array(self._columns[field.name]))
             else:
-                arrays.append(pa.array(self._columns[field.name], field.type))
+                arrays.append(self._checked(field))
         self._write(pa.Table.from_arrays(arrays, schema=self.schema))
         self.rows += n
         self._columns = {name: [] for name in self.schema.names}
         self._buffered = self._bytes = 0
 
-    def _write(self, table: pa.Table) -> None:
-        if self._writer is None:
-            self.final.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = pq.ParquetWriter(self._tmp, self.schema, **writer_options(self.schema))
-        self._writer.write_table(table, row_group_size=max(len(table), 1))
+    def _checked(self, field: pa.Field) -> pa.Array:
+        """The buffered values of ``field`` as an Arrow array; a value that does not fit the
+        column is a MessageError naming the topic, the log time and the column."""
+        values = self._columns[field.name]
+        try:
+            return pa.array(values, field.type)
+        except (pa.ArrowException, OverflowError, TypeError, ValueError):
+            pass
+        for i, value in enumerate(values):
+            try:
+                pa.array([value], field.type)
+            except (pa.ArrowException, OverflowError, TypeError, ValueError):
+                topic, t = self._columns["topic"][i], self._columns["log_time_ns"][i]
+                shown = repr(value)[:40]
+                msg = (
+                    f"topic {topic}, message at log time {t} ns: column {field.name!r} cannot "
+                    f"hold {shown} ({type(value).__name__}); expected {field.type}"
+                )
+                raise MessageError(msg) from None
+        raise MessageError(f"column {field.name!r}: values do not convert to {field.type}")
 
-    def commit(self) -> None:
-        """Flush, close and move the file to its final name."""
+    def _write(self, table: pa.Table) -> None:
+        try:
+            if self._writer is None:
+                self.final.parent.mkdir(parents=True, exist_ok=True)
+                self._writer = pq.ParquetWriter(
+                    self._tmp, self.schema, **writer_options(self.schema)
+                )
+            self._writer.write_table(table, row_group_size=max(len(table), 1))
+        except OSError as err:
+            raise _output_error(self.final, err) from None
+
+    def close(self) -> None:
+        """Flush and close the temporary file (the step that needs disk space)."""
         self.flush()
         if self._writer is None:
             self._write(self.schema.empty_table())
         assert self._writer is not None
-        self._writer.close()
+        try:
+            self._writer.close()
+        except OSError as err:
+            raise _output_error(self.final, err) from None
+
+    def publish(self) -> None:
+        """Move the closed temporary file to its final name (a rename: atomic)."""
         try:
             os.replace(self._tmp, self.final)
         except OSError as err:
-            msg = f"{self.final}: cannot be written ({err.strerror})"
-            raise OutputError(msg) from None
+            raise _output_error(self.final, err) from None
+
+    def commit(self) -> None:
+        """Flush, close and move the file to its final name."""
+        self.close()
+        self.publish()
 
     def abort(self) -> None:
         """Close and delete the temporary file; nothing appears under the final name."""
         if self._writer is not None:
-            self._writer.close()
+            with contextlib.suppress(OSError):  # a full disk: the file is deleted anyway
+                self._writer.close()
         self._tmp.unlink(missing_ok=True)
+
+
+def _output_error(final: Path, err: OSError) -> OutputError:
+    reason = err.strerror or str(err).strip().splitlines()[0] or type(err).__name__
+    return OutputError(
+        f"{final}: cannot be written ({reason}); free space or choose another output"
+    )
 
 
 def _constant(value: Any, typ: pa.DataType, n: int) -> pa.Array:
@@ -283,19 +333,22 @@ def write_bytes_atomic(data: bytes, final: Path) -> None:
         tmp.write_bytes(data)
         os.replace(tmp, final)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
-        msg = f"{final}: cannot be written ({err.strerror or err}); choose another output path"
-        raise OutputError(msg) from None
+        _unlink_quietly(tmp)
+        raise _output_error(final, err) from None
 
 
 def write_table_atomic(table: pa.Table, final: Path) -> None:
     """Write a whole table to ``final`` via a temporary file and rename."""
-    final.parent.mkdir(parents=True, exist_ok=True)
     tmp = atomic_path(final)
     try:
+        final.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(table, tmp, **writer_options(table.schema))
         os.replace(tmp, final)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
-        msg = f"{final}: cannot be written ({err.strerror})"
-        raise OutputError(msg) from None
+        _unlink_quietly(tmp)
+        raise _output_error(final, err) from None
+
+
+def _unlink_quietly(path: Path) -> None:
+    with contextlib.suppress(OSError):  # a read-only directory: the file was never made
+        path.unlink(missing_ok=True)
