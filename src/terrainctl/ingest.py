@@ -268,9 +268,15 @@ def _run(
                 _write_recordings(captures, rows())  # progress a killed run resumes from
         finished = True
     finally:
-        _write_recordings(captures, rows())
-        if finished or _is_recording_error(sys.exc_info()[1]):
-            _prune(captures, rows())
+        in_flight = sys.exc_info()[1]
+        try:
+            _write_recordings(captures, rows())
+        except OutputError:
+            if in_flight is None:
+                raise  # else the first error is the one to report; the old index stays
+        else:
+            if finished or _is_recording_error(in_flight):
+                _prune(captures, rows())
 
 
 def _is_recording_error(err: BaseException | None) -> bool:

@@ -287,7 +287,11 @@ class TableWriter:
 
 
 def _output_error(final: Path, err: OSError) -> OutputError:
-    reason = err.strerror or str(err).strip().splitlines()[0] or type(err).__name__
+    import re
+
+    found = re.search(r"errno (\d+)", str(err))  # pyarrow's OSErrors carry it in the text
+    errno = err.errno or (int(found.group(1)) if found else None)
+    reason = os.strerror(errno) if errno else (err.strerror or type(err).__name__)
     return OutputError(
         f"{final}: cannot be written ({reason}); free space or choose another output"
     )
