@@ -144,8 +144,8 @@ def test_renamed_field_in_stored_definition(
 def _five(tmp_path: Path) -> Path:
     root = tmp_path / "ds" / "sand"
     for name in ("a", "b", "d", "e"):
-        json_mcap(root / f"{name}.mcap",
-                  [("/foot/ft", WRENCH, wrench_json(i + 10 * ord(name))) for i in range(3)])  # fmt: skip
+        messages = [("/foot/ft", WRENCH, wrench_json(i + 10 * ord(name))) for i in range(3)]
+        json_mcap(root / f"{name}.mcap", messages)
     json_mcap(root / "c.mcap", [("/foot/ft", WRENCH, wrench_json(0, wrench=None))])
     return tmp_path / "ds"
 
@@ -461,12 +461,16 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 def test_full_disk_keeps_the_previous_output(tmp_path: Path) -> None:
     out = tmp_path / "out"
     run = [PY, "-m", "terrainctl", "ingest", str(DATASET), "-o", str(out)]
-    assert subprocess.run(run, env=subprocess_env(), capture_output=True).returncode == 0
+    assert (
+        subprocess.run(run, env=subprocess_env(), capture_output=True, check=False).returncode == 0
+    )
     before = _snapshot(out)
     limit = "import resource; resource.setrlimit(resource.RLIMIT_FSIZE, (9_000, 9_000))"
     script = f"{limit}; import sys; sys.argv = {[*run[2:], '--force']!r}; "
     script += "from terrainctl.cli import main; main()"
-    done = subprocess.run([PY, "-c", script], env=subprocess_env(), capture_output=True, text=True)
+    done = subprocess.run(
+        [PY, "-c", script], env=subprocess_env(), capture_output=True, text=True, check=False
+    )
     assert done.returncode == 4, done.stderr
     line = one_error_line(done.stderr)
     assert "cannot be written (File too large)" in line
@@ -503,7 +507,7 @@ def test_kill_9_then_rerun_resumes(tmp_path: Path) -> None:
     assert temps and all(p.name.endswith(f".tmp-{killed.pid}") for p in temps)
     rerun = subprocess.run(
         [PY, "-m", "terrainctl", "ingest", str(DATASET), "-o", str(out), "--json"],
-        env=subprocess_env(), capture_output=True, text=True,
+        env=subprocess_env(), capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert rerun.returncode == 0, rerun.stderr
     counts = json.loads(rerun.stdout)["counts"]

@@ -7,9 +7,16 @@ from __future__ import annotations
 
 
 class TerrainctlError(Exception):
-    """Root of every error terrainctl raises on purpose."""
+    """Root of every error terrainctl raises on purpose; its message is one line (a
+    library's multi-line text inside it is joined)."""
 
     exit_code = 1
+
+    def __init__(self, *args: object) -> None:
+        if args and isinstance(args[0], str) and "\n" in args[0]:
+            lines = (part.strip() for part in args[0].splitlines())
+            args = (" ".join(part for part in lines if part), *args[1:])
+        super().__init__(*args)
 
 
 class ConfigError(TerrainctlError):

@@ -1,0 +1,91 @@
+"""Bounded mutation test: seeded byte flips and truncations of copies of the fixture logs.
+
+Every case must end in success or in one clean TerrainctlError line (what the entry point
+prints) naming the damaged file; an unexpected exception (InternalError) fails the test.
+"""
+
+from __future__ import annotations
+
+import random
+import shutil
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from terrainctl.errors import InternalError, TerrainctlError
+from terrainctl.ingest import ingest
+
+from .conftest import DATASET
+
+SEED = 12
+CASES_PER_FILE = 25  # x 11 storage files = 275 cases, ~12 s on the 2-core VM
+
+
+def _targets() -> list[Path]:
+    """Every storage file of the fixture dataset (inside bag directories too)."""
+    return sorted(p for p in DATASET.rglob("*") if p.is_file() and p.suffix != ".yaml")
+
+
+def _mutate(data: bytes, rng: random.Random) -> tuple[str, bytes]:
+    kind = rng.choice(["flip", "flip", "flips", "truncate", "zeros"])
+    buf = bytearray(data)
+    if kind == "flip":
+        i = rng.randrange(len(buf))
+        buf[i] ^= 1 << rng.randrange(8)
+    elif kind == "flips":
+        for _ in range(rng.randint(2, 16)):
+            buf[rng.randrange(len(buf))] = rng.randrange(256)
+    elif kind == "truncate":
+        buf = buf[: rng.randrange(len(buf))]
+    else:
+        i = rng.randrange(len(buf))
+        n = rng.randint(1, 512)
+        buf[i : i + n] = bytes(len(buf[i : i + n]))
+    return kind, bytes(buf)
+
+
+def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
+    rng = random.Random(SEED)
+    outcomes: Counter[str] = Counter()
+    bad: list[str] = []
+    for target in _targets():
+        rel = target.relative_to(DATASET)
+        top = DATASET / rel.parts[0] / rel.parts[1]  # the recording: a file or a bag folder
+        data = target.read_bytes()
+        for case in range(CASES_PER_FILE):
+            kind, mutated = _mutate(data, rng)
+            work = tmp_path / f"{rel.parts[1]}-{case}"
+            copy = work / rel.parts[0] / rel.parts[1]
+            if top.is_dir():
+                shutil.copytree(top, copy)
+            else:
+                copy.parent.mkdir(parents=True)
+            (work / rel).write_bytes(mutated)
+            try:
+                summary = ingest(copy, work / "out")
+                outcomes["ingested"] += 1
+                assert not summary.failed
+            except InternalError as err:
+                bad.append(f"{rel} {kind}: {err}")
+            except TerrainctlError as err:
+                text = str(err)
+                if "\n" in text or str(copy) not in text:
+                    bad.append(f"{rel} {kind}: not one line naming the file: {text!r}")
+                outcomes[type(err).__name__] += 1
+            shutil.rmtree(work)
+    total = sum(outcomes.values()) + len(bad)
+    print(f"mutation cases: {total}, outcomes: {dict(sorted(outcomes.items()))}")
+    assert not bad, "\n".join(bad)
+    assert total == len(_targets()) * CASES_PER_FILE
+
+
+@pytest.mark.parametrize("cut", [0, 8, 100])
+def test_truncated_heads_are_one_line(tmp_path: Path, cut: int) -> None:
+    for target in (DATASET / "sand" / "raw_ros1.mcap", DATASET / "gravel" / "full_ros1.bag"):
+        copy = tmp_path / target.name
+        copy.write_bytes(target.read_bytes()[:cut])
+        with pytest.raises(TerrainctlError) as info:
+            ingest(copy, tmp_path / "out")
+        assert not isinstance(info.value, InternalError)
+        assert str(copy) in str(info.value) and "\n" not in str(info.value)
