@@ -519,3 +519,54 @@ def test_kill_9_then_rerun_resumes(tmp_path: Path) -> None:
         env=subprocess_env(), check=True, capture_output=True,
     )  # fmt: skip
     assert _snapshot(out) == _snapshot(clean)
+
+
+def test_output_under_a_file_is_exit_4(
+    tmp_path: Path,
+    fixture_captures: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, _, err = cli(["features", fixture_captures, "-o", blocker / "f"], capsys, monkeypatch)
+    assert code == 4 and f"{blocker}/f" in one_error_line(err)
+    code, _, err = cli(["ingest", DATASET, "-o", blocker / "c"], capsys, monkeypatch)
+    assert code == 4 and f"{blocker}/c" in one_error_line(err)
+
+
+def test_atomic_writers_remove_temp_files_of_dead_pids(tmp_path: Path) -> None:
+    import pyarrow as pa
+
+    from terrainctl.io.tables import write_table_atomic
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    final = tmp_path / "t.parquet"
+    stale = tmp_path / f".t.parquet.tmp-{dead.pid}"
+    live = tmp_path / ".t.parquet.tmp-1"  # pid 1 is alive: its file is left alone
+    stale.write_bytes(b"half")
+    live.write_bytes(b"half")
+    write_table_atomic(pa.table({"x": [1]}), final)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".t.parquet.tmp-1", "t.parquet"]
+
+
+def test_skipped_recordings_reach_the_model_card(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from .learn_tables import make_samples, write_feature_table
+
+    path = write_feature_table(tmp_path / "f" / "synthetic.parquet", make_samples())
+    table = pq.read_table(path)
+    skipped = [{"source": "sand/cut.mcap", "error": "sand/cut.mcap: truncated"}]
+    meta = table.schema.metadata | {b"terrainctl.skipped_recordings": json.dumps(skipped)}
+    pq.write_table(table.replace_schema_metadata(meta), path)
+    model = tmp_path / "m.skops"
+    args = ["train", path, "-o", model, "--folds", "2", "--grid", "none"]
+    code, _, err = cli(args, capsys, monkeypatch)
+    assert code == 0
+    assert err == "skipped sand/cut.mcap, which failed to ingest: sand/cut.mcap: truncated\n"
+    card = json.loads(model.with_suffix(".card.json").read_text())
+    assert card["features"]["tables"][0]["skipped_recordings"] == skipped
+    code, _, _ = cli(["evaluate", model, path], capsys, monkeypatch)  # the card still validates
+    assert code == 0

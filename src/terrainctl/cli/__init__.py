@@ -64,7 +64,7 @@ class _RichProgress:
 
     def recording_started(self, index: int, total: int, source: str) -> None:
         self.progress.update(self.overall, total=total, completed=index)
-        self.file = self.progress.add_task(f"  {source}", total=None)
+        self.file = self.progress.add_task(f"  {escape(source)}", total=None)
 
     def messages_read(self, n: int, total: int | None) -> None:
         self.progress.update(self.file, advance=n, total=total)

@@ -36,9 +36,6 @@ def read_recordings(captures: Path) -> list[dict[str, Any]]:
         rows: list[dict[str, Any]] = pq.read_table(path).to_pylist()
     except (OSError, pa.ArrowException) as err:
         raise _unreadable(path, err) from None
-    if rows and "recording_id" not in rows[0]:
-        msg = f"{path}: not a terrainctl recordings table; re-run `terrainctl ingest`"
-        raise DatasetError(msg)
     return rows
 
 

@@ -7,6 +7,7 @@ temporary files such a run leaves behind (``.<name>.tmp-<pid>``) are removed by 
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import re
@@ -57,6 +58,23 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True  # another user's live process
     return True
+
+
+def remove_stale_siblings(final: Path) -> None:
+    """Delete ``.<final name>.tmp-<pid>`` files of dead pids beside ``final``."""
+    try:
+        stale = list(final.parent.glob(f".{_glob_escape(final.name)}.tmp-*"))
+    except OSError:
+        return
+    for path in stale:
+        match = _TEMP.match(path.name)
+        if match is not None and not _alive(int(match.group(1))):
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+def _glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
 def remove_stale_temp(folder: Path) -> list[Path]:

@@ -142,7 +142,13 @@ def writer_options(schema: pa.Schema) -> dict[str, Any]:
 
 
 def atomic_path(final: Path) -> Path:
-    """The temporary sibling a file is written to before being renamed to ``final``."""
+    """The temporary sibling a file is written to before being renamed to ``final``.
+
+    Temporary siblings of ``final`` that a killed run (a dead pid) left are removed here.
+    """
+    from terrainctl.io.output_lock import remove_stale_siblings
+
+    remove_stale_siblings(final)
     return final.with_name(f".{final.name}.tmp-{os.getpid()}")
 
 
