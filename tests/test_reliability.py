@@ -483,7 +483,10 @@ def test_full_disk_keeps_the_previous_output(tmp_path: Path) -> None:
 KILLER = """
 import os, signal, sys
 from pathlib import Path
+import terrainctl.ingest
 from terrainctl.ingest import ingest
+
+terrainctl.ingest.COMMIT_EVERY_S = 0.0  # commit after every recording: a known kill point
 
 class KillAt:
     index = -1
@@ -570,3 +573,18 @@ def test_skipped_recordings_reach_the_model_card(
     assert card["features"]["tables"][0]["skipped_recordings"] == skipped
     code, _, _ = cli(["evaluate", model, path], capsys, monkeypatch)  # the card still validates
     assert code == 0
+
+
+def test_one_file_in_several_ranges_stays_several_rows(tmp_path: Path) -> None:
+    from terrainctl.ingest import ingest
+
+    ds, out = tmp_path / "ds", tmp_path / "out"
+    (ds / "sand").mkdir(parents=True)
+    shutil.copy(DATASET / "sand" / "raw_ros1.mcap", ds / "sand" / "r.mcap")
+    entry = '[[recordings]]\nfile = "sand/r.mcap"\nlabel = "sand"\n'
+    (ds / "manifest.toml").write_text(f"{entry}end = 0.05\n\n{entry}start = 0.05\n")
+    assert ingest(ds, out).counts() == {"ingested": 2, "skipped": 0, "failed": 0}
+    first = (out / "recordings.parquet").read_bytes()
+    assert len(pq.read_table(out / "recordings.parquet")) == 2
+    assert ingest(ds, out).counts() == {"ingested": 0, "skipped": 2, "failed": 0}
+    assert (out / "recordings.parquet").read_bytes() == first

@@ -11,17 +11,19 @@ the run stops at the first failure, with it every other recording is still inges
 
 Failure behaviour: one run at a time holds the folder's lock (:mod:`io.output_lock`).
 A recording's tables are written to temporary files and renamed only once all of them
-are complete; ``recordings.parquet`` is rewritten (temp + rename) after each ingested
-recording, so a killed run is resumed by the next one, and tables no longer listed are
-pruned only after the final swap. An error writing the output (a full disk) stops the
-run and leaves every listed table in place; an unexpected exception inside one recording
-fails that recording (:class:`InternalError`) and, with ``keep_going``, the run goes on.
+are complete; ``recordings.parquet`` is rewritten (temp + rename) after an ingested
+recording at most every COMMIT_EVERY_S, so a killed run is resumed by the next one,
+and tables no longer listed are pruned only after the final swap. An error writing the
+output (a full disk) stops the run and leaves every listed table in place; an unexpected
+exception inside one recording fails that recording (:class:`InternalError`) and, with
+``keep_going``, the run goes on.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +49,9 @@ from terrainctl.io.parquet_input import capture_parquet
 from terrainctl.io.tables import MODALITIES, TableWriter, write_table_atomic
 
 RECORDINGS_FILE = "recordings.parquet"
+# recordings.parquet is rewritten (progress a killed run resumes from) at most this often:
+# rewriting it after every recording would cost O(n^2) for n recordings
+COMMIT_EVERY_S = 1.0
 
 TOPIC_STRUCT = pa.struct(
     [
@@ -238,16 +243,19 @@ def _run(
 ) -> None:
     """Ingest ``specs`` in order under the folder's lock, committing after each one."""
     previous = _read_previous(captures)
-    by_source = {row["source"]: row for row in previous.values()}
-    done: dict[str, dict[str, Any]] = {}  # source → this run's row
+    # a manifest may list one file several times with other ranges: match on all three
+    by_key = {(r["source"], r["start_s"], r["end_s"]): r for r in previous.values()}
+    done: dict[int, dict[str, Any]] = {}  # index in specs → this run's row
     sources_by_id: dict[str, str] = {}
 
     def rows() -> list[dict[str, Any]]:
         # dataset order; a recording not reached yet keeps its previous row
-        out = [done.get(s.source) or by_source.get(s.source) for s in specs]
+        out = [done.get(i) or by_key.get((s.source, s.start_s, s.end_s))
+               for i, s in enumerate(specs)]  # fmt: skip
         return [r for r in out if r is not None]
 
     finished = False
+    committed = time.monotonic()
     try:
         for index, spec in enumerate(specs):
             if progress:
@@ -257,15 +265,16 @@ def _run(
             )
             summary.recordings.append(row)
             summary.status[row["recording_id"]] = status
-            done[spec.source] = row
+            done[index] = row
             if isinstance(error, InternalError):
                 summary.internal.append(row["recording_id"])
             if progress:
                 progress.recording_done(status)
             if error is not None and not keep_going:
                 raise error
-            if status != "skipped" and index < len(specs) - 1:
+            if status != "skipped" and time.monotonic() - committed >= COMMIT_EVERY_S:
                 _write_recordings(captures, rows())  # progress a killed run resumes from
+                committed = time.monotonic()
         finished = True
     finally:
         in_flight = sys.exc_info()[1]
