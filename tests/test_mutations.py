@@ -19,12 +19,12 @@ from terrainctl.ingest import ingest
 from .conftest import DATASET
 
 SEED = 12
-CASES_PER_FILE = 25  # x 11 storage files = 275 cases, ~12 s on the 2-core VM
+CASES_PER_FILE = 22  # x 13 files = 286 cases, ~12 s on the 2-core VM
 
 
 def _targets() -> list[Path]:
-    """Every storage file of the fixture dataset (inside bag directories too)."""
-    return sorted(p for p in DATASET.rglob("*") if p.is_file() and p.suffix != ".yaml")
+    """Every file of the fixture dataset (storage files and metadata.yaml of bag folders)."""
+    return sorted(p for p in DATASET.rglob("*") if p.is_file())
 
 
 def _mutate(data: bytes, rng: random.Random) -> tuple[str, bytes]:
@@ -48,6 +48,7 @@ def _mutate(data: bytes, rng: random.Random) -> tuple[str, bytes]:
 def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
     rng = random.Random(SEED)
     outcomes: Counter[str] = Counter()
+    by_kind: Counter[tuple[str, str]] = Counter()
     bad: list[str] = []
     for target in _targets():
         rel = target.relative_to(DATASET)
@@ -65,6 +66,7 @@ def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
             try:
                 summary = ingest(copy, work / "out")
                 outcomes["ingested"] += 1
+                by_kind[kind, "ingested"] += 1
                 assert not summary.failed
             except InternalError as err:
                 bad.append(f"{rel} {kind}: {err}")
@@ -73,9 +75,11 @@ def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
                 if "\n" in text or str(copy) not in text:
                     bad.append(f"{rel} {kind}: not one line naming the file: {text!r}")
                 outcomes[type(err).__name__] += 1
+                by_kind[kind, type(err).__name__] += 1
             shutil.rmtree(work)
     total = sum(outcomes.values()) + len(bad)
     print(f"mutation cases: {total}, outcomes: {dict(sorted(outcomes.items()))}")
+    print("by mutation:", {f"{k}/{o}": n for (k, o), n in sorted(by_kind.items())})
     assert not bad, "\n".join(bad)
     assert total == len(_targets()) * CASES_PER_FILE
 

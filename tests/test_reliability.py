@@ -331,6 +331,9 @@ def test_raw_dataset_failures_are_reported(
         (["split_ros2_0.mcap", "../outside.mcap"],
          "entry '../outside.mcap' points outside the bag directory"),
         (["split_ros2_0.mcap", "ABS"], "points outside the bag directory"),
+        ([], "lists no storage file (relative_file_paths); the file may be truncated"),
+        (["split_ros2_0.mcap"],
+         "storage file 'split_ros2_1.mcap' is in the bag but not in relative_file_paths"),
     ],
 )  # fmt: skip
 def test_relative_file_paths_are_checked(

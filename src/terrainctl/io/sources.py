@@ -319,12 +319,13 @@ class Ros2DirSource(_Base):
                 "run `ros2 bag decompress` first"
             )
             raise ReaderError(msg)
-        counts: dict[str, int] = {}
-        for entry in info.get("topics_with_message_count") or []:
-            topic = entry["topic_metadata"]["name"]
-            counts[topic] = counts.get(topic, 0) + int(entry.get("message_count", 0))
-        self.index_counts = counts
-        for storage in _storage_files(self.path, info.get("relative_file_paths") or []):
+        if "topics_with_message_count" in info:
+            counts: dict[str, int] = {}
+            for entry in info.get("topics_with_message_count") or []:
+                topic = entry["topic_metadata"]["name"]
+                counts[topic] = counts.get(topic, 0) + int(entry.get("message_count", 0))
+            self.index_counts = counts
+        for storage in _storage_files(self.path, info.get("relative_file_paths")):
             reader = open_source(storage)
             with reader:
                 yield from reader.items()
@@ -337,6 +338,9 @@ def _storage_files(bag: Path, listed: Any) -> list[Path]:
     would go unnoticed by the next run; a file listed twice would be read twice.
     """
     where = f"{bag}/metadata.yaml"
+    if not listed:
+        msg = f"{where}: lists no storage file (relative_file_paths); the file may be truncated"
+        raise ReaderError(msg)
     if not isinstance(listed, list) or not all(isinstance(r, str) for r in listed):
         msg = f"{where}: relative_file_paths is not a list of file names"
         raise ReaderError(msg)
@@ -365,6 +369,13 @@ def _storage_files(bag: Path, listed: Any) -> list[Path]:
             msg = f"{bag}: metadata.yaml lists storage file {rel!r}, which is not a regular file"
             raise ReaderError(msg)
         out.append(bag / rel)
+    for extra in sorted(bag.glob("*")):
+        if extra.suffix in {".mcap", ".db3"} and extra.resolve() not in seen:
+            msg = (
+                f"{where}: storage file {extra.name!r} is in the bag but not in "
+                "relative_file_paths (a truncated metadata.yaml?); list it or move it out"
+            )
+            raise ReaderError(msg)
     return out
 
 
