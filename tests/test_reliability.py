@@ -591,3 +591,25 @@ def test_one_file_in_several_ranges_stays_several_rows(tmp_path: Path) -> None:
     assert len(pq.read_table(out / "recordings.parquet")) == 2
     assert ingest(ds, out).counts() == {"ingested": 0, "skipped": 2, "failed": 0}
     assert (out / "recordings.parquet").read_bytes() == first
+
+
+def test_ctrl_c_during_ingest_commits_progress(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from terrainctl.io import capture
+
+    real, calls = capture.capture_log, []
+
+    def interrupted(*args: Any, **kwargs: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr("terrainctl.ingest.capture_log", interrupted)
+    out = tmp_path / "out"
+    code, _, err = cli(["ingest", DATASET, "-o", out], capsys, monkeypatch)
+    assert code == 130 and "Traceback" not in err  # click's own Ctrl-C handling: "Aborted"
+    rows = pq.read_table(out / "recordings.parquet").to_pylist()
+    assert len(rows) == 3 and all(r["error"] is None for r in rows)
+    assert not list(out.rglob(".*.tmp-*"))
