@@ -241,7 +241,7 @@ def _run(
     force: bool,
     progress: IngestProgress | None,
 ) -> None:
-    """Ingest ``specs`` in order under the folder's lock, committing after each one."""
+    """Ingest ``specs`` in order under the folder's lock, committing progress as it goes."""
     previous = _read_previous(captures)
     # a manifest may list one file several times with other ranges: match on all three
     by_key = {(r["source"], r["start_s"], r["end_s"]): r for r in previous.values()}
