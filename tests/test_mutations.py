@@ -6,6 +6,8 @@ prints) naming the damaged file; an unexpected exception (InternalError) fails t
 
 from __future__ import annotations
 
+import contextlib
+import os
 import random
 import shutil
 from collections import Counter
@@ -45,6 +47,22 @@ def _mutate(data: bytes, rng: random.Random) -> tuple[str, bytes]:
     return kind, bytes(buf)
 
 
+def _outcome(copy: Path, out: Path, bad: list[str], what: str) -> str:
+    """Ingest one mutated copy: "ingested" or the error class; unclean cases go to ``bad``."""
+    try:
+        summary = ingest(copy, out)
+    except InternalError as err:
+        bad.append(f"{what}: {err}")
+        return "InternalError"
+    except TerrainctlError as err:
+        text = str(err)
+        if "\n" in text or str(copy) not in text:
+            bad.append(f"{what}: not one line naming the file: {text!r}")
+        return type(err).__name__
+    assert not summary.failed
+    return "ingested"
+
+
 def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
     rng = random.Random(SEED)
     outcomes: Counter[str] = Counter()
@@ -63,25 +81,55 @@ def test_mutated_fixtures_fail_cleanly(tmp_path: Path) -> None:
             else:
                 copy.parent.mkdir(parents=True)
             (work / rel).write_bytes(mutated)
-            try:
-                summary = ingest(copy, work / "out")
-                outcomes["ingested"] += 1
-                by_kind[kind, "ingested"] += 1
-                assert not summary.failed
-            except InternalError as err:
-                bad.append(f"{rel} {kind}: {err}")
-            except TerrainctlError as err:
-                text = str(err)
-                if "\n" in text or str(copy) not in text:
-                    bad.append(f"{rel} {kind}: not one line naming the file: {text!r}")
-                outcomes[type(err).__name__] += 1
-                by_kind[kind, type(err).__name__] += 1
+            outcome = _outcome(copy, work / "out", bad, f"{rel} {kind}")
+            outcomes[outcome] += 1
+            by_kind[kind, outcome] += 1
             shutil.rmtree(work)
-    total = sum(outcomes.values()) + len(bad)
+    total = sum(outcomes.values())
     print(f"mutation cases: {total}, outcomes: {dict(sorted(outcomes.items()))}")
     print("by mutation:", {f"{k}/{o}": n for (k, o), n in sorted(by_kind.items())})
     assert not bad, "\n".join(bad)
     assert total == len(_targets()) * CASES_PER_FILE
+
+
+REALBAGS = Path(
+    os.environ.get("TERRAINCTL_REALBAGS")
+    or Path(__file__).resolve().parents[1].parent / "shared" / "realbags"
+)
+REALBAG_CASES = 150
+
+
+@pytest.mark.realbags
+@pytest.mark.skipif(not REALBAGS.is_dir(), reason=f"{REALBAGS} is absent")
+def test_mutated_realbags_fail_cleanly(tmp_path: Path) -> None:
+    from terrainctl.io.dataset import discover
+
+    recordings: list[Path] = []
+    for folder in sorted(p for p in REALBAGS.iterdir() if p.is_dir()):
+        with contextlib.suppress(TerrainctlError):
+            recordings += [s.path for s in discover(folder)]
+    small = [r for r in recordings if r.is_dir() or r.stat().st_size < 300_000]
+    rng = random.Random(SEED)
+    outcomes: Counter[str] = Counter()
+    bad: list[str] = []
+    for case in range(REALBAG_CASES):
+        source = rng.choice(small)
+        work = tmp_path / f"c{case}"
+        copy = work / source.name
+        if source.is_dir():
+            shutil.copytree(source, copy)
+            target = rng.choice(sorted(p for p in copy.rglob("*") if p.is_file()))
+        else:
+            work.mkdir()
+            shutil.copy(source, copy)
+            target = copy
+        kind, mutated = _mutate(target.read_bytes() or b"\0", rng)
+        target.write_bytes(mutated)
+        rel = source.relative_to(REALBAGS)
+        outcomes[_outcome(copy, work / "out", bad, f"{rel} {kind}")] += 1
+        shutil.rmtree(work)
+    print(f"realbags mutation cases: {REALBAG_CASES}, outcomes: {dict(sorted(outcomes.items()))}")
+    assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("cut", [0, 8, 100])
