@@ -613,3 +613,58 @@ def test_ctrl_c_during_ingest_commits_progress(
     rows = pq.read_table(out / "recordings.parquet").to_pylist()
     assert len(rows) == 3 and all(r["error"] is None for r in rows)
     assert not list(out.rglob(".*.tmp-*"))
+
+
+HEADER = {"stamp": {"sec": 1, "nanosec": 2}, "frame_id": "f"}
+VEC = {"x": 0.0, "y": 0.0, "z": 9.8}
+IMU = {"header": HEADER, "orientation": VEC | {"w": 1.0}, "orientation_covariance": [0.0] * 9,
+       "angular_velocity": VEC, "angular_velocity_covariance": [0.0] * 9,
+       "linear_acceleration": VEC, "linear_acceleration_covariance": [0.0] * 9}  # fmt: skip
+JOINTS = {"header": HEADER, "name": ["a"], "position": [1.0], "velocity": [], "effort": []}
+
+
+@pytest.mark.parametrize(
+    ("msgtype", "body", "expected"),
+    [
+        ("sensor_msgs/msg/Imu", IMU | {"linear_acceleration": None},
+         "field 'linear_acceleration' is missing"),
+        ("sensor_msgs/msg/Imu", IMU | {"orientation_covariance": "abc"},
+         "field 'orientation_covariance' is 'abc' (str); expected a list of numbers"),
+        ("sensor_msgs/msg/JointState", JOINTS | {"position": ["x"]},
+         "field 'position' is ['x'] (list); expected a list of numbers"),
+        ("sensor_msgs/msg/JointState", JOINTS | {"name": [1]},
+         "field 'name' is [1] (list); expected a list of strings"),
+        ("sensor_msgs/msg/PointCloud2",
+         {"header": HEADER, "height": 1, "width": 1, "point_step": "12", "row_step": 12,
+          "is_bigendian": False, "data": [0] * 12, "is_dense": True,
+          "fields": [{"name": n, "offset": o, "datatype": 7, "count": 1}
+                     for n, o in (("x", 0), ("y", 4), ("z", 8))]},
+         "field 'point_step' is '12' (str); expected an integer"),
+    ],
+)  # fmt: skip
+def test_other_damaged_messages_are_one_line(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    msgtype: str,
+    body: dict[str, Any],
+    expected: str,
+) -> None:
+    body = {k: v for k, v in body.items() if v is not None}
+    bag = json_mcap(tmp_path / "bad.mcap", [("/t", msgtype, body)])
+    code, _, err = cli(["ingest", bag, "-o", tmp_path / "out"], capsys, monkeypatch)
+    line = one_error_line(err)
+    assert code == 3 and f"{bag}: topic /t ({msgtype}), message at log time" in line
+    assert expected in line
+
+
+def test_synth_controller_reports_ingest_failures(
+    dataset_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    bad = dataset_copy / "sand" / "raw_ros1.mcap"
+    bad.write_bytes(bad.read_bytes()[:-400])
+    args = ["synth-controller", dataset_copy, "-o", tmp_path / "ctl"]
+    code, _, err = cli(args, capsys, monkeypatch)
+    assert code == 1 and err.splitlines()[0].startswith(f"error: {bad}: ")
+    assert "pass --keep-going to go on without them" in err
