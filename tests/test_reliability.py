@@ -516,6 +516,7 @@ def test_kill_9_then_rerun_resumes(tmp_path: Path) -> None:
         env=subprocess_env(), capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert rerun.returncode == 0, rerun.stderr
+    assert rerun.stderr == f"removed {len(temps)} temporary file(s) a killed run left\n"
     counts = json.loads(rerun.stdout)["counts"]
     assert counts == {"ingested": 7, "skipped": 3, "failed": 0}
     assert not list(out.rglob(".*.tmp-*"))

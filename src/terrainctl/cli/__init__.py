@@ -168,6 +168,8 @@ def ingest(
         out.print(_summary_table(summary))
         n = summary.counts()
         out.print(f"{n['ingested']} ingested, {n['skipped']} unchanged, {n['failed']} failed")
+    if summary.stale_removed:
+        err.print(f"removed {summary.stale_removed} temporary file(s) a killed run left")
     for row in summary.failed:
         error_line(row["error"])
     if summary.internal:
