@@ -179,7 +179,8 @@ def test_unexpected_exception_is_internal_error_70(
     ds = _five(tmp_path)
     (ds / "sand" / "c.mcap").unlink()
     out = tmp_path / "out"
-    code, _, err = cli(["ingest", ds, "-o", out, "--keep-going"], capsys, monkeypatch)
+    args = ["ingest", ds, "-o", out, "--keep-going", "--jobs", "1"]  # the patch is in-process
+    code, _, err = cli(args, capsys, monkeypatch)
     assert code == 70 and "Traceback" not in err
     rows = {r["source"]: r for r in pq.read_table(out / "recordings.parquet").to_pylist()}
     assert "internal error (RuntimeError: a bug)" in rows["sand/d.mcap"]["error"]
@@ -187,7 +188,7 @@ def test_unexpected_exception_is_internal_error_70(
         "sand/a.mcap", "sand/b.mcap", "sand/e.mcap"
     ]  # fmt: skip
     # without --keep-going: the same one line, exit 70, never a traceback
-    code, _, err = cli(["ingest", ds, "-o", tmp_path / "o2"], capsys, monkeypatch)
+    code, _, err = cli(["ingest", ds, "-o", tmp_path / "o2", "--jobs", "1"], capsys, monkeypatch)
     assert code == 70 and "RuntimeError: a bug" in one_error_line(err)
 
 
@@ -609,7 +610,7 @@ def test_ctrl_c_during_ingest_commits_progress(
 
     monkeypatch.setattr("terrainctl.ingest.capture_log", interrupted)
     out = tmp_path / "out"
-    code, _, err = cli(["ingest", DATASET, "-o", out], capsys, monkeypatch)
+    code, _, err = cli(["ingest", DATASET, "-o", out, "--jobs", "1"], capsys, monkeypatch)
     assert code == 130 and "Traceback" not in err  # click's own Ctrl-C handling: "Aborted"
     rows = pq.read_table(out / "recordings.parquet").to_pylist()
     assert len(rows) == 3 and all(r["error"] is None for r in rows)

@@ -3,8 +3,8 @@
 Each table ``FEATURES/<extractor>.parquet`` has one row per sample: ``sample_id``,
 ``recording_id``, ``label``, ``group``, ``split``, ``t_start_ns``, ``t_end_ns`` and the
 named float64 feature columns; its file metadata names the extractor, its version, its
-parameters and a hash of the feature names. Recordings run in parallel (joblib); rows
-come out in recording order whatever the number of jobs.
+parameters and a hash of the feature names. Recordings run in parallel (an
+:mod:`execution` executor); rows come out in recording order whatever runs them.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -27,6 +27,9 @@ from terrainctl.io.capture_reader import check_tables, read_recording, read_reco
 from terrainctl.io.dataset import content_sha256, read_document
 from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
 from terrainctl.io.tables import write_table_atomic
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor
 
 # the extractor run by default when a recording has this capture modality
 AUTO = {"ft": "tactile-stats+fft", "depth": "depth-quadtree", "cloud": "cloud-patch",
@@ -127,7 +130,9 @@ def _cached(path: Path, meta: dict[str, str]) -> ExtractorSummary | None:
     return ExtractorSummary(meta["terrainctl.extractor"], path, len(recordings), rows, len(names))
 
 
-def ensure_captures(source: Path, out: Path, *, keep_going: bool = False) -> Path:
+def ensure_captures(
+    source: Path, out: Path, *, keep_going: bool = False, executor: Executor | None = None
+) -> Path:
     """``source`` if it holds captures, else ingest the dataset into ``out/.captures``.
 
     The cache is an ordinary captures folder: a re-run ingests only what changed. A
@@ -140,7 +145,7 @@ def ensure_captures(source: Path, out: Path, *, keep_going: bool = False) -> Pat
     from terrainctl.ingest import ingest
 
     cache = out / ".captures"
-    summary = ingest(source, cache, keep_going=True)
+    summary = ingest(source, cache, keep_going=True, executor=executor)
     if summary.failed and not keep_going:
         lines = [str(row["error"]) for row in summary.failed]
         raise IngestFailuresError(lines, "fix them, or pass --keep-going to go on without them")
@@ -162,13 +167,25 @@ def extract_features(
     jobs: int = 1,
     on_extractor: Callable[[str, int], None] | None = None,
     reuse: bool = False,
+    executor: Executor | None = None,
+    on_recording: Callable[[], None] | None = None,
 ) -> list[ExtractorSummary]:
     """Run the chosen extractors over every ingested recording of ``captures``.
 
     With ``reuse``, a table already in ``out`` made by the same extractor version and
     parameters from the same ``recordings.parquet`` (by hash) is kept as it is.
+    ``executor`` runs the recordings (default: ``jobs`` local processes).
     """
-    from joblib import Parallel, delayed
+    from terrainctl.execution import open_executor
+
+    if executor is None:
+        with open_executor(jobs, None) as local:
+            return extract_features(
+                captures, out, extractors=extractors, params=params,
+                on_extractor=on_extractor, reuse=reuse, executor=local,
+                on_recording=on_recording,
+            )  # fmt: skip
+    from terrainctl.execution import ordered
 
     rows = [r for r in read_recordings(captures) if r["error"] is None]
     for row in rows:
@@ -195,9 +212,9 @@ def extract_features(
             continue
         if on_extractor is not None:
             on_extractor(name, len(rows))
-        blocks: list[FeatureBlock] = Parallel(n_jobs=jobs)(
-            delayed(_run_one)(captures, row, extractor, merged) for row in rows
-        )
+        calls = [(captures, row, extractor, merged) for row in rows]
+        done = None if on_recording is None else (lambda _: on_recording())
+        blocks: list[FeatureBlock] = list(ordered(executor, _run_one, calls, on_done=done))
         names = blocks[0].names if blocks else []
         used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
         table = _table([b for b, _ in used], [r for _, r in used], names)

@@ -17,17 +17,23 @@ and tables no longer listed are pruned only after the final swap. An error writi
 output (a full disk) stops the run and leaves every listed table in place; an unexpected
 exception inside one recording fails that recording (:class:`InternalError`) and, with
 ``keep_going``, the run goes on.
+
+Parallel runs (an :mod:`execution` executor other than inline): workers hash and capture
+recordings, writing their tables to temporary names in CAPTURES (a filesystem every
+worker shares); this process decides skips and duplicates, renames the tables and writes
+``recordings.parquet`` in dataset order, so the output is the bytes of a serial run.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -47,6 +53,9 @@ from terrainctl.io.formats import Format, detect_format
 from terrainctl.io.output_lock import output_lock, remove_stale_temp
 from terrainctl.io.parquet_input import capture_parquet
 from terrainctl.io.tables import MODALITIES, TableWriter, write_table_atomic
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor, Handle
 
 RECORDINGS_FILE = "recordings.parquet"
 # recordings.parquet is rewritten (progress a killed run resumes from) at most this often:
@@ -172,12 +181,14 @@ def _capture(
     config: DatasetConfig,
     captures: Path,
     advance: Callable[[int, int | None], None] | None,
-) -> CaptureResult:
+    tag: str | None = None,
+) -> tuple[CaptureResult, list[tuple[Path, Path]]]:
     """Ingest one recording; on any error no table of it is left behind.
 
     Tables are closed as temporary files first (the writes that need disk space) and
     renamed only when every one is complete, so a failure never touches the tables a
-    previous run wrote under the same names.
+    previous run wrote under the same names. With a ``tag`` (a worker's task) they are
+    left unrenamed: the (temporary, final) paths are returned for the committer.
     """
     constants = {"recording_id": rid, "label": spec.label, "split": spec.split,
                  "group": spec.group or rid}  # fmt: skip
@@ -186,7 +197,7 @@ def _capture(
     def open_writer(modality: str) -> TableWriter:
         if modality not in writers:
             writers[modality] = TableWriter(
-                _table_path(captures, modality, rid), modality, constants
+                _table_path(captures, modality, rid), modality, constants, tag=tag or ""
             )
         return writers[modality]
 
@@ -202,9 +213,11 @@ def _capture(
         for writer in writers.values():
             writer.abort()
         raise
+    if tag is not None:
+        return result, [(w.temporary, w.final) for _, w in sorted(writers.items())]
     for _, writer in sorted(writers.items()):
         writer.publish()
-    return result
+    return result, []
 
 
 def ingest(
@@ -216,11 +229,13 @@ def ingest(
     force: bool = False,
     ros_distro: str | None = None,
     progress: IngestProgress | None = None,
+    executor: Executor | None = None,
 ) -> IngestSummary:
     """Ingest every recording of ``dataset`` into ``captures``; see the module docstring.
 
     Raises the first recording's TerrainctlError unless ``keep_going``; failures are then
-    listed in the summary (and ``recordings.parquet``) instead.
+    listed in the summary (and ``recordings.parquet``) instead. ``executor`` (default:
+    this process) runs the recordings; the result is the same whichever runs them.
     """
     specs = discover(dataset)
     root = dataset if dataset.is_dir() else dataset.parent
@@ -228,7 +243,7 @@ def ingest(
     with output_lock(captures):
         summary = IngestSummary(captures)
         summary.stale_removed = len(remove_stale_temp(captures))
-        _run(specs, config, captures, summary, keep_going, force, progress)
+        _run(specs, config, captures, summary, keep_going, force, progress, executor)
     return summary
 
 
@@ -240,6 +255,7 @@ def _run(
     keep_going: bool,
     force: bool,
     progress: IngestProgress | None,
+    executor: Executor | None = None,
 ) -> None:
     """Ingest ``specs`` in order under the folder's lock, committing progress as it goes."""
     previous = _read_previous(captures)
@@ -254,15 +270,19 @@ def _run(
                for i, s in enumerate(specs)]  # fmt: skip
         return [r for r in out if r is not None]
 
+    if executor is None or executor.workers == 1 or len(specs) < 2:
+        outcomes: Generator[tuple[dict[str, Any], str, TerrainctlError | None]] = (
+            _one(spec, config, captures, previous, force, sources_by_id, progress) for spec in specs
+        )
+    else:
+        outcomes = _parallel(specs, config, captures, previous, force, sources_by_id, executor)
     finished = False
     committed = time.monotonic()
     try:
         for index, spec in enumerate(specs):
             if progress:
                 progress.recording_started(index, len(specs), spec.source)
-            row, status, error = _one(
-                spec, config, captures, previous, force, sources_by_id, progress
-            )
+            row, status, error = next(outcomes)
             summary.recordings.append(row)
             summary.status[row["recording_id"]] = status
             done[index] = row
@@ -277,6 +297,7 @@ def _run(
                 committed = time.monotonic()
         finished = True
     finally:
+        outcomes.close()  # a parallel run: temporary tables of recordings not reached go
         in_flight = sys.exc_info()[1]
         try:
             _write_recordings(captures, rows())
@@ -321,19 +342,153 @@ def _one(
             prior.update(_spec_columns(spec, rid))
             return prior, "skipped", None
         advance = progress.messages_read if progress else None
-        result = _capture(spec, rid, fmt, config, captures, advance)
+        result, _ = _capture(spec, rid, fmt, config, captures, advance)
         return _record(spec, rid, sha, fmt_name, result), "ingested", None
     except OutputError:
         raise  # the output cannot be written: every later recording would fail too
     except TerrainctlError as err:
         return _failed_row(spec, rid, sha, fmt_name, err), "failed", err
     except Exception as err:  # a bug or an unforeseen input: this recording fails, not the run
-        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        internal = InternalError(
-            f"{spec.path}: internal error ({type(err).__name__}: {text}); "
-            "the recording was not ingested; please report this with the file"
-        )
+        internal = _internal(spec, err)
         return _failed_row(spec, rid, sha, fmt_name, internal), "failed", internal
+
+
+def _internal(spec: RecordingSpec, err: Exception) -> InternalError:
+    text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    return InternalError(
+        f"{spec.path}: internal error ({type(err).__name__}: {text}); "
+        "the recording was not ingested; please report this with the file"
+    )
+
+
+@dataclass
+class _Outcome:
+    """What a worker did with one recording (:func:`_work`); paths are (temporary, final)."""
+
+    rid: str = ""
+    sha: str = ""
+    fmt_name: str = ""
+    unchanged: bool = False
+    result: CaptureResult | None = None
+    pending: list[tuple[Path, Path]] = field(default_factory=list)
+    error: TerrainctlError | None = None
+
+    def abort(self) -> None:
+        for tmp, _ in self.pending:
+            tmp.unlink(missing_ok=True)
+
+
+def _work(
+    spec: RecordingSpec,
+    config: DatasetConfig,
+    captures: Path,
+    unchanged: frozenset[str],
+    force: bool,
+    tag: str,
+) -> _Outcome:
+    """On a worker: hash one recording and, unless ``unchanged`` lists it, capture it to
+    temporary tables (:func:`_one` without the decisions that need the other recordings)."""
+    out = _Outcome()
+    try:
+        fmt = detect_format(spec.path)
+        out.fmt_name = fmt.value
+        out.sha = content_sha256(spec.path)
+        out.rid = recording_id(out.sha, spec)
+        if not force and out.rid in unchanged:
+            out.unchanged = True
+            return out
+        out.result, out.pending = _capture(spec, out.rid, fmt, config, captures, None, tag)
+    except OutputError:
+        raise
+    except TerrainctlError as err:
+        out.error = err
+    except Exception as err:
+        out.error = _internal(spec, err)
+    return out
+
+
+def _parallel(
+    specs: list[RecordingSpec],
+    config: DatasetConfig,
+    captures: Path,
+    previous: dict[str, dict[str, Any]],
+    force: bool,
+    sources_by_id: dict[str, str],
+    executor: Executor,
+) -> Generator[tuple[dict[str, Any], str, TerrainctlError | None]]:
+    """:func:`_one`'s results, in order, from :func:`_work` tasks run by ``executor``.
+
+    At most 4 tasks per worker run ahead of the recording being committed. When the
+    caller stops early (an error without keep_going, Ctrl-C) the tasks already running
+    are waited for and their temporary tables deleted; so are, at the end, the tables of
+    a worker that died (Dask ran its tasks again elsewhere): their names carry this run's
+    token.
+    """
+    import secrets
+    from collections import deque
+
+    unchanged = frozenset(rid for rid, row in previous.items() if _unchanged(row, captures))
+    shared = executor.share(unchanged)
+    window = 4 * executor.workers
+    token = secrets.token_hex(4)
+    calls = iter(enumerate(specs))
+    pending: deque[Handle] = deque()
+
+    def fill() -> None:
+        while len(pending) < window:
+            index, spec = next(calls, (-1, None))
+            if spec is None:
+                return
+            args = (spec, config, captures, shared, force, f".{token}-{index}")
+            pending.append(executor.submit(_work, *args))
+
+    try:
+        fill()
+        for spec in specs:
+            outcome: _Outcome = pending.popleft().result()
+            fill()
+            yield _settle(spec, outcome, previous, sources_by_id)
+    finally:
+        from terrainctl.execution import drain
+
+        for left in drain(pending):
+            left.abort()
+        for orphan in captures.glob(f"*/.*.{token}-*.tmp-*"):
+            orphan.unlink(missing_ok=True)
+
+
+def _settle(
+    spec: RecordingSpec,
+    out: _Outcome,
+    previous: dict[str, dict[str, Any]],
+    sources_by_id: dict[str, str],
+) -> tuple[dict[str, Any], str, TerrainctlError | None]:
+    """In the committer: :func:`_one`'s decisions on a worker's outcome, its tables renamed."""
+    error = out.error
+    if out.rid:
+        if out.rid in sources_by_id:  # checked before the capture in a serial run
+            msg = (
+                f"{spec.path}: same content and range as {sources_by_id[out.rid]}; "
+                "remove the copy or give it another range"
+            )
+            error = TerrainctlError(msg)
+        else:
+            sources_by_id[out.rid] = spec.source
+    if error is not None:
+        out.abort()
+        return _failed_row(spec, out.rid, out.sha, out.fmt_name, error), "failed", error
+    if out.unchanged:
+        prior = previous[out.rid]
+        prior.update(_spec_columns(spec, out.rid))
+        return prior, "skipped", None
+    try:
+        for tmp, final in out.pending:
+            os.replace(tmp, final)
+    except OSError as err:
+        out.abort()
+        raise OutputError(f"{final}: cannot be written ({err.strerror})") from None
+    assert out.result is not None
+    return _record(spec, out.rid, out.sha, out.fmt_name, out.result), "ingested", None
 
 
 def _failed_row(

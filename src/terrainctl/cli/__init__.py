@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -27,6 +29,9 @@ from rich.table import Table
 
 from terrainctl import __version__
 from terrainctl.errors import IngestFailuresError, InternalError, TerrainctlError
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor
 
 app = typer.Typer(
     name="terrainctl",
@@ -73,6 +78,24 @@ class _RichProgress:
     def recording_done(self, status: str) -> None:
         self.progress.remove_task(self.file)
         self.progress.advance(self.overall)
+
+
+SCHEDULER_HELP = (
+    "Run on Dask: tcp://HOST:PORT of a `dask scheduler`, or local:N for a LocalCluster of N "
+    "processes [env: TERRAINCTL_SCHEDULER]."
+)
+
+
+@contextmanager
+def executor_for(jobs: int | None, scheduler: str | None) -> Iterator[Executor]:
+    """The executor of ``--jobs`` / ``--scheduler``; a cluster's dashboard link printed once."""
+    from terrainctl.execution import open_executor, scheduler_from
+
+    with open_executor(jobs, scheduler_from(scheduler)) as executor:
+        if executor.dashboard:
+            err.print(escape(f"{executor.description}, dashboard: {executor.dashboard}"),
+                      highlight=False, soft_wrap=True)  # fmt: skip
+        yield executor
 
 
 def _summary_table(summary: Any) -> Table:
@@ -141,6 +164,11 @@ def ingest(
             help="ROS 2 typestore for files that store no message definitions [default: humble].",
         ),
     ] = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", help="Recordings ingested in parallel [default: all cores]."),
+    ] = None,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help=SCHEDULER_HELP)] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -157,10 +185,13 @@ def ingest(
     overrides = parse_topic_overrides(topic or [], TOPIC_MODALITIES)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())  # fmt: skip
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+    with (
+        executor_for(jobs, scheduler) as executor,
+        Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
+    ):
         summary = run_ingest(
             dataset, output, topic_overrides=overrides, keep_going=keep_going, force=force,
-            ros_distro=ros_distro, progress=_RichProgress(bars),
+            ros_distro=ros_distro, progress=_RichProgress(bars), executor=executor,
         )  # fmt: skip
     if as_json:
         sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")
@@ -258,6 +289,7 @@ def features(
         Path | None, typer.Option("--config", help="features.toml with per-extractor parameters.")
     ] = None,
     jobs: Annotated[int, typer.Option("--jobs", help="Recordings processed in parallel.")] = 1,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help=SCHEDULER_HELP)] = None,
     keep_going: Annotated[
         bool,
         typer.Option(
@@ -277,17 +309,22 @@ def features(
     from terrainctl.featurize import ensure_captures, extract_features, load_params
 
     params = load_params(config)
-    columns = (TextColumn("{task.description}"), TimeElapsedColumn())
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with (
+        executor_for(jobs, scheduler) as executor,
+        Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
+    ):
         task = bars.add_task("features", total=None)
-        captures = ensure_captures(source, output, keep_going=keep_going)
+        captures = ensure_captures(source, output, keep_going=keep_going, executor=executor)
 
         def show(name: str, n: int) -> None:
-            bars.update(task, description=f"{name} over {n} recordings")
+            bars.update(task, description=f"{name} over {n} recordings", total=n, completed=0)
 
         summaries = extract_features(
-            captures, output, extractors=extractor, params=params, jobs=jobs, on_extractor=show
-        )
+            captures, output, extractors=extractor, params=params, on_extractor=show,
+            executor=executor, on_recording=lambda: bars.advance(task),
+        )  # fmt: skip
     if summaries:
         report_skipped(summaries[0].skipped)
     if as_json:

@@ -141,15 +141,16 @@ def writer_options(schema: pa.Schema) -> dict[str, Any]:
     return {"compression": codecs, "compression_level": levels, "use_dictionary": strings}
 
 
-def atomic_path(final: Path) -> Path:
+def atomic_path(final: Path, tag: str = "") -> Path:
     """The temporary sibling a file is written to before being renamed to ``final``.
 
     Temporary siblings of ``final`` that a killed run (a dead pid) left are removed here.
+    ``tag`` (``.<task>``) keeps the temporary files of two tasks of one process apart.
     """
     from terrainctl.io.output_lock import remove_stale_siblings
 
     remove_stale_siblings(final)
-    return final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    return final.with_name(f".{final.name}{tag}.tmp-{os.getpid()}")
 
 
 class TableWriter:
@@ -168,6 +169,7 @@ class TableWriter:
         *,
         rows_per_group: int = 65_536,
         max_bytes: int = 32 * 2**20,
+        tag: str = "",
     ) -> None:
         self.final = final
         self.schema = modality_schema(modality)
@@ -175,7 +177,7 @@ class TableWriter:
         self.rows_per_group = rows_per_group
         self.max_bytes = max_bytes
         self.rows = 0
-        self._tmp = atomic_path(final)
+        self._tmp = atomic_path(final, tag)
         self._columns: dict[str, list[Any]] = {n: [] for n in self.schema.names}
         self._own = [n for n in self.schema.names if n not in constants]
         self._buffered = self._bytes = 0
@@ -271,6 +273,11 @@ class TableWriter:
             self._writer.close()
         except OSError as err:
             raise _output_error(self.final, err) from None
+
+    @property
+    def temporary(self) -> Path:
+        """The file rows are written to until :meth:`publish`."""
+        return self._tmp
 
     def publish(self) -> None:
         """Move the closed temporary file to its final name (a rename: atomic)."""
