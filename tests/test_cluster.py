@@ -165,3 +165,31 @@ def test_unreachable_scheduler_is_one_line(
     assert line.endswith("start one with `dask scheduler` or fix the address "
                          "(--scheduler / $TERRAINCTL_SCHEDULER)")  # fmt: skip
     assert not (tmp_path / "o").exists()
+
+
+def test_train_on_dask_gives_the_serial_model_bytes(
+    tmp_path: Path, cluster: Any, capsys: pytest.CaptureFixture[str], mp: pytest.MonkeyPatch
+) -> None:
+    import json
+
+    from distributed import Client, get_task_stream
+
+    from .learn_tables import make_samples, write_feature_table
+
+    features = write_feature_table(tmp_path / "f" / "synthetic.parquet", make_samples())
+    cards = {}
+    for name, option in {"serial": ["--jobs", "1"],
+                         "dask": ["--scheduler", cluster.scheduler_address]}.items():  # fmt: skip
+        model = tmp_path / name / "m.skops"
+        args = ["train", features, "-o", model, "--grid", "C=1,8", "--grid", "gamma=0.5",
+                "--folds", "3", *option]  # fmt: skip
+        with Client(cluster) as client, get_task_stream(client) as stream:
+            code, _, err = cli(args, capsys, mp)
+        assert code == 0, err
+        ran = {str(t["key"]) for t in stream.data}
+        assert (len(ran) >= 6) == (name == "dask")  # 2 grid points x 3 folds as joblib batches
+        card = json.loads(model.with_name("m.card.json").read_text())
+        card.pop("fit_time_s")
+        cards[name] = (model.read_bytes(), card)
+    assert cards["dask"] == cards["serial"]
+    assert len(cards["serial"][1]["grid"]["results"]) == 2

@@ -10,6 +10,7 @@ The only module that knows about executors. ``open_executor(jobs, scheduler)`` g
 * ``scheduler`` ``tcp://HOST:PORT`` (or ``$TERRAINCTL_SCHEDULER``) → a ``Client`` of that
   scheduler. Dask reschedules the task of a lost worker on another one.
 
+:func:`joblib_on` routes joblib's calls (``train``'s folds) to a Dask executor.
 Callers commit outputs themselves, in a fixed order (:func:`ordered`), so the bytes out
 do not depend on the executor or on the number of workers. Dask is imported only here
 and only when a scheduler is named, so ``--help`` stays instant.
@@ -241,6 +242,20 @@ def _dask_client(scheduler: str) -> Iterator[tuple[Any, str]]:
         raise ConfigError(msg) from None
     with client:
         yield client, f"the Dask scheduler at {scheduler}"
+
+
+@contextmanager
+def joblib_on(executor: Executor, jobs: int) -> Iterator[int]:
+    """Inside the body, joblib calls (scikit-learn's ``n_jobs``) run on ``executor``'s Dask
+    workers (joblib's dask backend); yields the ``n_jobs`` to pass: -1 (every worker) on
+    Dask, else ``jobs`` on joblib's own local backend."""
+    if not isinstance(executor, DaskExecutor):
+        yield jobs
+        return
+    from joblib import parallel_config
+
+    with parallel_config(backend="dask"):
+        yield -1
 
 
 def ordered(

@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from terrainctl.cli import app, err, json_out, out, report_skipped
+from terrainctl.cli import app, err, executor_for, json_out, out, report_skipped
 from terrainctl.errors import ConfigError, QualityGateError
 
 
@@ -81,6 +81,14 @@ def train(
         typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
     ] = False,
     jobs: Annotated[int, typer.Option("--jobs", help="Folds fitted in parallel.")] = 1,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Fit the folds on Dask (joblib's dask backend): tcp://HOST:PORT or local:N "
+            "[env: TERRAINCTL_SCHEDULER].",
+        ),
+    ] = None,
     repeat: Annotated[
         int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
     ] = 0,
@@ -109,6 +117,7 @@ def train(
     The final model is fit on the train split (when the table has one), cross-validated
     with folds grouped by run so that windows of one run never sit on both sides.
     """
+    from terrainctl.execution import joblib_on
     from terrainctl.training import train as run_train
 
     if folds < 2:
@@ -120,7 +129,11 @@ def train(
         MofNCompleteColumn(),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+    with (
+        executor_for(1, scheduler) as executor,
+        joblib_on(executor, jobs) as n_jobs,
+        Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
+    ):
         task = bars.add_task(f"{model} grid", total=None)
         summary = run_train(
             sources,
@@ -133,7 +146,7 @@ def train(
             seed=seed,
             grid=parse_grid(grid),
             leakage_audit=leakage_audit,
-            jobs=jobs,
+            jobs=n_jobs,
             on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
             repeat=repeat,
             test_size=test_size,
