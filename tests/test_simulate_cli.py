@@ -333,6 +333,8 @@ def test_sweep_windows_and_plot(setup: dict[str, Path], tmp_path: Path) -> None:
         assert row["filtered_accuracy"] == pytest.approx((30 - 2 * (delay - 1)) / 30)
         assert row["wrong_gait_fraction"] == pytest.approx(2 * (delay - 1) / 30)
     assert plot.read_bytes()[:8] == PNG
+    # two local processes replay the windows: the same rows, in window order
+    assert simulate(setup, "--sweep-window", "1..7", "--jobs", "2")["sweep"] == sweep
 
 
 def test_sweep_all_sizes_for_consecutive(setup: dict[str, Path]) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -22,6 +22,10 @@ from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.controller_store import read_controller
 from terrainctl.io.dataset import read_document
 from terrainctl.io.tables import write_table_atomic
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor
+
 from terrainctl.simulation import (
     confusion_pools,
     consecutive_filter,
@@ -217,23 +221,30 @@ def sweep(
     kind: str,
     stickiness: float,
     seed: int,
+    executor: Executor | None = None,
 ) -> list[dict[str, Any]]:
-    """Filtered accuracy and mean delay per window size (seed 002 Table 4)."""
-    rows = []
-    for n in windows:
-        s = replay(route, clf, sup, kind=kind, window=n, stickiness=stickiness, seed=seed).summary
-        rows.append(
-            {
-                "window": n,
-                "filtered_accuracy": s["filtered_accuracy"],
-                "mean_delay_frames": s["mean_delay_frames"],
-                "mean_delay_s": None
-                if s["mean_delay_frames"] is None
-                else s["mean_delay_frames"] / route.rate_hz,
-                "wrong_gait_fraction": s["wrong_gait_fraction"],
-            }
-        )
-    return rows
+    """Filtered accuracy and mean delay per window size (seed 002 Table 4); the windows
+    replayed by ``executor`` (default: this process), rows in ``windows`` order."""
+    from terrainctl.execution import Inline, ordered
+
+    calls = [(route, clf, sup, n, kind, stickiness, seed) for n in windows]
+    return list(ordered(executor or Inline(), _sweep_row, calls))
+
+
+def _sweep_row(
+    route: Route, clf: Classifier, sup: Supervisor, n: int, kind: str, stickiness: float,
+    seed: int,
+) -> dict[str, Any]:  # fmt: skip
+    s = replay(route, clf, sup, kind=kind, window=n, stickiness=stickiness, seed=seed).summary
+    return {
+        "window": n,
+        "filtered_accuracy": s["filtered_accuracy"],
+        "mean_delay_frames": s["mean_delay_frames"],
+        "mean_delay_s": None
+        if s["mean_delay_frames"] is None
+        else s["mean_delay_frames"] / route.rate_hz,
+        "wrong_gait_fraction": s["wrong_gait_fraction"],
+    }
 
 
 def gait_speeds(captures: Path, lift: float) -> dict[tuple[str, float], float]:
@@ -348,6 +359,7 @@ def simulate(
     windows: list[int] | None = None,
     trials: Path | None = None,
     timeline: Path | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, Any]:
     """Replay the route; the result document (summary, sweep, distance table)."""
     sources = sum(x is not None for x in (model, probs, confusion))
@@ -376,8 +388,9 @@ def simulate(
     }
     if windows:
         result["sweep"] = sweep(
-            route, clf, sup, windows, kind=kind, stickiness=stickiness, seed=seed
-        )
+            route, clf, sup, windows, kind=kind, stickiness=stickiness, seed=seed,
+            executor=executor,
+        )  # fmt: skip
     if trials is not None:
         result["distance"] = distance_table(r, route, clf, sup, gait_speeds(trials, doc["lift"]))
     if timeline is not None:

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
+from terrainctl.cli import SCHEDULER_HELP, app, executor_for, json_out, out
 
 
 def parse_windows(text: str | None, kind: str) -> list[int] | None:
@@ -77,6 +77,10 @@ def simulate(
         Path | None, typer.Option("-o", "--output", help="Timeline Parquet to write.")
     ] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="PNG of the --sweep-window.")] = None,
+    jobs: Annotated[
+        int, typer.Option("--jobs", help="--sweep-window sizes replayed in parallel.")
+    ] = 1,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help=SCHEDULER_HELP)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Replay a route: classifier stream → temporal filter → supervisor → gait speed.
@@ -106,22 +110,24 @@ def simulate(
     if plot is not None and windows is None:
         msg = "--plot draws the --sweep-window; give one (e.g. --sweep-window 1..25)"
         raise ConfigError(msg)
-    result = run(
-        controller,
-        route,
-        model=model,
-        features=features,
-        probs=probs,
-        confusion=confusion,
-        kind=filter_kind,
-        window=window,
-        rate_hz=rate,
-        stickiness=stickiness,
-        seed=seed,
-        windows=windows,
-        trials=trials,
-        timeline=output,
-    )
+    with executor_for(jobs if windows else 1, scheduler if windows else None) as executor:
+        result = run(
+            controller,
+            route,
+            model=model,
+            features=features,
+            probs=probs,
+            confusion=confusion,
+            kind=filter_kind,
+            window=window,
+            rate_hz=rate,
+            stickiness=stickiness,
+            seed=seed,
+            windows=windows,
+            trials=trials,
+            timeline=output,
+            executor=executor,
+        )
     if plot is not None and result.get("sweep"):
         from terrainctl.io.plots import sweep_png
 
