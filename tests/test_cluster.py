@@ -193,3 +193,41 @@ def test_train_on_dask_gives_the_serial_model_bytes(
         cards[name] = (model.read_bytes(), card)
     assert cards["dask"] == cards["serial"]
     assert len(cards["serial"][1]["grid"]["results"]) == 2
+
+
+def test_local_pool_worker_killed_mid_ingest_is_retried(tmp_path: Path) -> None:
+    import psutil
+
+    from terrainctl.execution import LocalPool
+    from terrainctl.ingest import ingest
+
+    ds = tmp_path / "dataset"
+    shutil.copytree(DATASET, ds)
+    slow = ds / "aaa" / "sparse.mcap"
+    slow.parent.mkdir()
+    with slow.open("wb") as stream:
+        stream.write(b"\x89MCAP0\r\n")
+        stream.truncate(2**30)
+    expected = ingest(ds, tmp_path / "serial", keep_going=True)
+    pool = LocalPool(2)
+    pool.executor().submit(os.getpid).result()  # the workers are up
+    me = psutil.Process()
+    killed: list[int] = []
+
+    def kill_a_worker() -> None:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not killed:
+            workers = [p for p in me.children(recursive=True)
+                       if any(a.startswith("LokyProcess") for a in p.cmdline())]  # fmt: skip
+            busy = [p for p in workers if p.cpu_percent(0.05) > 10]
+            if busy:
+                busy[0].kill()
+                killed.append(busy[0].pid)
+
+    killer = threading.Thread(target=kill_a_worker)
+    killer.start()
+    got = ingest(ds, tmp_path / "pool", keep_going=True, executor=pool)
+    killer.join()
+    assert killed, "no worker was busy"
+    assert got.counts() == expected.counts()
+    assert tree(tmp_path / "pool") == tree(tmp_path / "serial")

@@ -128,10 +128,11 @@ class LocalPool:
         self.description = f"{workers} local processes"
 
     def executor(self) -> Any:
-        from joblib.externals.loky import get_reusable_executor
+        # joblib's own (reused) executor: a second loky executor in the same process would
+        # break joblib.Parallel's; a broken one (a killed worker) is replaced here
+        from joblib.executor import get_memmapping_executor
 
-        # a broken executor (a killed worker) is replaced by a fresh one here
-        return get_reusable_executor(max_workers=self.workers, timeout=60)
+        return get_memmapping_executor(self.workers, timeout=60)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Handle:
         return _PoolTask(self, fn, args)
