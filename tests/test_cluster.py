@@ -90,19 +90,20 @@ def test_failing_recording_reported_as_locally(
     capsys: pytest.CaptureFixture[str],
     mp: pytest.MonkeyPatch,
 ) -> None:
-    ds = bad_dataset(tmp_path)
+    bad_dataset(tmp_path)
+    mp.chdir(tmp_path)  # relative paths; the workers run in another directory
     flag = ["--keep-going"] if keep_going else []
     results = {}
     for name, option in {"serial": ["--jobs", "1"],
                          "dask__": ["--scheduler", cluster.scheduler_address]}.items():  # fmt: skip
-        out_dir = tmp_path / name  # names of one length: the same table widths
-        code, out, err = cli(["ingest", ds, "-o", out_dir, *option, *flag], capsys, mp)
+        out_dir = Path(name)  # names of one length: the same table widths
+        code, out, err = cli(["ingest", "dataset", "-o", out_dir, *option, *flag], capsys, mp)
         lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
         results[name] = (code, out.replace(str(out_dir), "OUT"), lines, tree(out_dir))
         assert not list(out_dir.rglob(".*.tmp-*"))
     assert results["dask__"] == results["serial"]
     code, _, lines, files = results["serial"]
-    assert len(lines) == 1 and "cut.mcap" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("error: dataset/grass/cut.mcap: ")
     assert code == (1 if keep_going else 3)
     assert "recordings.parquet" in files
 

@@ -49,6 +49,7 @@ class Executor(Protocol):
     """Runs functions of picklable arguments somewhere; see the module docstring."""
 
     workers: int
+    window: int  # tasks a caller keeps in flight: enough to hide the round trip of one
     dashboard: str | None  # the Dask dashboard's URL, None without a cluster
     description: str
 
@@ -83,6 +84,7 @@ class Inline:
     """Every task in this process, one at a time, in the order results are asked for."""
 
     workers: int = 1
+    window: int = 1
     dashboard: str | None = None
     description: str = "this process"
 
@@ -125,6 +127,7 @@ class LocalPool:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
+        self.window = 4 * workers
         self.description = f"{workers} local processes"
 
     def executor(self) -> Any:
@@ -167,6 +170,8 @@ class DaskExecutor:
     def __init__(self, client: Any, description: str) -> None:
         self.client = client
         self.workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+        # a task's round trip through the scheduler costs ~5-15 ms: keep many in flight
+        self.window = max(64, 16 * self.workers)
         self.dashboard = client.dashboard_link
         self.description = description
 
@@ -269,11 +274,11 @@ def ordered(
 ) -> Iterator[Any]:
     """Yield ``fn(*call)`` for every call, in the order of ``calls``.
 
-    At most ``window`` tasks (default 4 per worker) run ahead of the one being yielded,
+    At most ``window`` tasks (default: the executor's) run ahead of the one being yielded,
     which bounds the results held in memory. Tasks not yet yielded are cancelled when the
     consumer stops early. ``on_done(i)`` is called as result ``i`` is yielded.
     """
-    size = window or max(4 * executor.workers, 8)
+    size = window or executor.window
     pending: deque[Handle] = deque()
     todo = iter(calls)
 

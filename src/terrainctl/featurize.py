@@ -212,7 +212,7 @@ def extract_features(
             continue
         if on_extractor is not None:
             on_extractor(name, len(rows))
-        calls = [(captures, row, extractor, merged) for row in rows]
+        calls = [(captures.absolute(), row, extractor, merged) for row in rows]  # for workers
         done = None if on_recording is None else (lambda _: on_recording())
         blocks: list[FeatureBlock] = list(ordered(executor, _run_one, calls, on_done=done))
         names = blocks[0].names if blocks else []

@@ -31,7 +31,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -380,6 +380,7 @@ class _Outcome:
 
 def _work(
     spec: RecordingSpec,
+    shown: Path,
     config: DatasetConfig,
     captures: Path,
     unchanged: frozenset[str],
@@ -387,7 +388,11 @@ def _work(
     tag: str,
 ) -> _Outcome:
     """On a worker: hash one recording and, unless ``unchanged`` lists it, capture it to
-    temporary tables (:func:`_one` without the decisions that need the other recordings)."""
+    temporary tables (:func:`_one` without the decisions that need the other recordings).
+
+    A worker may run in another directory: ``spec.path`` is absolute, and the messages
+    name the path as given (``shown``), like a serial run's.
+    """
     out = _Outcome()
     try:
         fmt = detect_format(spec.path)
@@ -398,13 +403,28 @@ def _work(
             out.unchanged = True
             return out
         out.result, out.pending = _capture(spec, out.rid, fmt, config, captures, None, tag)
+        out.result.warnings = [w.replace(str(spec.path), str(shown))
+                               for w in out.result.warnings]  # fmt: skip
     except OutputError:
         raise
     except TerrainctlError as err:
-        out.error = err
+        out.error = _shown_as(err, spec.path, shown)
     except Exception as err:
-        out.error = _internal(spec, err)
+        out.error = _internal(replace(spec, path=shown), err)
     return out
+
+
+def _shown_as(err: TerrainctlError, path: Path, shown: Path) -> TerrainctlError:
+    """``err`` with ``path`` written as ``shown`` in its message."""
+    if path == shown or str(path) not in str(err):
+        return err
+    args = [a.replace(str(path), str(shown)) if isinstance(a, str) else a for a in err.args]
+    try:
+        return type(err)(*args)
+    except TypeError:  # a subclass with another signature: keep the class's exit code
+        relabelled = TerrainctlError(*args)
+        relabelled.exit_code = err.exit_code
+        return relabelled
 
 
 def _parallel(
@@ -418,7 +438,7 @@ def _parallel(
 ) -> Generator[tuple[dict[str, Any], str, TerrainctlError | None]]:
     """:func:`_one`'s results, in order, from :func:`_work` tasks run by ``executor``.
 
-    At most 4 tasks per worker run ahead of the recording being committed. When the
+    At most ``executor.window`` tasks run ahead of the recording being committed. When the
     caller stops early (an error without keep_going, Ctrl-C) the tasks already running
     are waited for and their temporary tables deleted; so are, at the end, the tables of
     a worker that died (Dask ran its tasks again elsewhere): their names carry this run's
@@ -429,7 +449,7 @@ def _parallel(
 
     unchanged = frozenset(rid for rid, row in previous.items() if _unchanged(row, captures))
     shared = executor.share(unchanged)
-    window = 4 * executor.workers
+    window = executor.window
     token = secrets.token_hex(4)
     calls = iter(enumerate(specs))
     pending: deque[Handle] = deque()
@@ -439,7 +459,9 @@ def _parallel(
             index, spec = next(calls, (-1, None))
             if spec is None:
                 return
-            args = (spec, config, captures, shared, force, f".{token}-{index}")
+            absolute = replace(spec, path=spec.path.absolute())
+            args = (absolute, spec.path, config, captures.absolute(), shared, force,
+                    f".{token}-{index}")  # fmt: skip
             pending.append(executor.submit(_work, *args))
 
     try:
