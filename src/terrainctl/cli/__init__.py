@@ -2,12 +2,12 @@
 
 Exit codes: 0 success; 1 some recordings failed (``ingest --keep-going``, or a raw
 dataset given to features / train / synth-controller without ``--keep-going``); 2 bad
-usage, configuration or dataset; 3 an unreadable, corrupt or under-delivering log, or a
-model file that is unreadable, untrusted or does not match its features; 4 an output
-that cannot be written (permissions, a full disk, another run holding the output's
-lock); 5 an ``evaluate`` quality gate failed; 70 an internal error (an unexpected
-exception: a bug; with ``--keep-going`` the other recordings are still ingested);
-130 interrupted (Ctrl-C).
+usage, configuration or dataset (also an unreachable ``--scheduler``); 3 an unreadable,
+corrupt or under-delivering log, or a model file that is unreadable, untrusted or does
+not match its features; 4 an output that cannot be written (permissions, a full disk,
+another run holding the output's lock); 5 an ``evaluate`` quality gate failed; 70 an
+internal error (an unexpected exception: a bug; with ``--keep-going`` the other
+recordings are still ingested); 130 interrupted (Ctrl-C).
 
 Every path and message is printed literally (rich markup escaped), one line per error.
 """
