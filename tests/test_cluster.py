@@ -232,3 +232,35 @@ def test_local_pool_worker_killed_mid_ingest_is_retried(tmp_path: Path) -> None:
     assert killed, "no worker was busy"
     assert got.counts() == expected.counts()
     assert tree(tmp_path / "pool") == tree(tmp_path / "serial")
+
+
+def test_scheduler_local_n_starts_a_local_cluster(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mp: pytest.MonkeyPatch
+) -> None:
+    code, out, err = cli(["ingest", DATASET, "-o", tmp_path / "a", "--scheduler", "local:1"],
+                         capsys, mp)  # fmt: skip
+    assert code == 0 and out.endswith("10 ingested, 0 unchanged, 0 failed\n"), err
+    line = "a LocalCluster of 1 worker processes, dashboard: http://"
+    assert err.count(line) == 1
+    code, _, _ = cli(["ingest", DATASET, "-o", tmp_path / "b", "--jobs", "1"], capsys, mp)
+    assert code == 0 and tree(tmp_path / "a") == tree(tmp_path / "b")
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"),
+    [
+        (["--scheduler", "local:0"], "--scheduler local:0: expected local:N with N >= 1 worker"),
+        (["--scheduler", "10.0.0.1"], "--scheduler 10.0.0.1: expected tcp://HOST:PORT (a `dask"),
+        (["--jobs", "0"], "--jobs 0: give a positive number of processes"),
+    ],
+)
+def test_bad_scheduler_or_jobs_is_exit_2(
+    tmp_path: Path,
+    option: list[str],
+    expected: str,
+    capsys: pytest.CaptureFixture[str],
+    mp: pytest.MonkeyPatch,
+) -> None:
+    code, _, err = cli(["ingest", DATASET, "-o", tmp_path / "o", *option], capsys, mp)
+    assert code == 2 and one_error_line(err).startswith(f"error: {expected}")
+    assert not (tmp_path / "o").exists()

@@ -44,6 +44,11 @@ class Handle(Protocol):
 
     def cancel(self) -> bool: ...
 
+    def abandon(self) -> Any:
+        """Cancel the task, or wait for it if it already runs (never retried): its value,
+        or None when it was cancelled or failed. What a caller that stops early cleans."""
+        ...
+
 
 class Executor(Protocol):
     """Runs functions of picklable arguments somewhere; see the module docstring."""
@@ -78,6 +83,9 @@ class _Deferred:
     def cancel(self) -> bool:
         self._call = None
         return True
+
+    def abandon(self) -> Any:
+        self._call = None
 
 
 class Inline:
@@ -118,6 +126,14 @@ class _PoolTask:
 
     def cancel(self) -> bool:
         return bool(self.future.cancel())
+
+    def abandon(self) -> Any:
+        if self.future.cancel():
+            return None
+        try:
+            return self.future.result()
+        except Exception:  # a dead worker (a Ctrl-C reached it too): nothing to clean
+            return None
 
 
 class LocalPool:
@@ -162,6 +178,12 @@ class _DaskTask:
 
     def cancel(self) -> bool:
         return False  # a running Dask task goes on anyway: the caller waits for it
+
+    def abandon(self) -> Any:
+        try:
+            return self.future.result()
+        except Exception:
+            return None
 
 
 class DaskExecutor:
@@ -310,11 +332,5 @@ def _take(items: Iterator[tuple[Any, ...]], n: int) -> Iterable[tuple[Any, ...]]
 
 
 def drain(handles: Iterable[Handle]) -> list[Any]:
-    """Results of ``handles`` that finish (exceptions skipped): what a caller cleans up."""
-    out = []
-    for handle in handles:
-        try:
-            out.append(handle.result())
-        except Exception:  # the run already failed: this is cleanup
-            continue
-    return out
+    """Values of the ``handles`` that were already running (:meth:`Handle.abandon`)."""
+    return [v for v in (handle.abandon() for handle in handles) if v is not None]
