@@ -1,6 +1,8 @@
-"""``terrainctl features``: captures → one feature table per extractor.
+"""``terrainctl features``: captures → one feature table per extractor (and modality).
 
-Each table ``FEATURES/<extractor>.parquet`` has one row per sample: ``sample_id``,
+Each table ``FEATURES/<extractor>.parquet`` — ``<extractor>@<modality>.parquet`` when the
+modality came from ``--modality`` or the automatic choice, so the imu and joints tables
+of one extractor sit side by side — has one row per sample: ``sample_id``,
 ``recording_id``, ``label``, ``group``, ``split``, ``t_start_ns``, ``t_end_ns`` and the
 named float64 feature columns; its file metadata names the extractor, its version, its
 parameters and a hash of the feature names. Recordings run in parallel (joblib); rows
@@ -20,9 +22,9 @@ import numpy as np
 import pyarrow as pa
 
 from terrainctl import __version__
-from terrainctl.errors import ConfigError, FeatureError
+from terrainctl.errors import ConfigError, DatasetError, FeatureError
 from terrainctl.features.blocks import FeatureBlock
-from terrainctl.features.registry import EXTRACTORS, Extractor, resolve
+from terrainctl.features.registry import EXTRACTORS, MULTICHANNEL, Extractor, resolve
 from terrainctl.io.capture_reader import read_recording, read_recordings
 from terrainctl.io.dataset import content_sha256, read_document
 from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
@@ -31,6 +33,28 @@ from terrainctl.io.tables import write_table_atomic
 # the extractor run by default when a recording has this capture modality
 AUTO = {"ft": "tactile-stats+fft", "depth": "depth-quadtree", "cloud": "cloud-patch",
         "rgb": "vision-hsv"}  # fmt: skip
+SIGNALS = ("ft", "imu", "joints")  # continuous modalities a multichannel extractor reads
+SIGNAL_AUTO = {"ft": "tactile-stats+fft", "imu": "signal-window", "joints": "signal-window"}
+
+# why a run wrote no sample → what to change
+HINTS = {
+    "too_few_samples": "windows hold fewer than min_fraction × samples samples: set samples = 0 "
+    "(native rate) or lower min_fraction, or use a longer --window",
+    "no_whole_window": "every recording is shorter than one window: use a shorter --window",
+    "window_too_short_for_fft": "windows are shorter than 2 × fft_bins + 1 samples: lower "
+    "fft_bins, raise samples, or use signal-window (Welch bands follow the window)",
+    "non_finite_samples": "every window holds NaN/inf samples: check the recording's values",
+    "non_finite_feature": "every window gave a non-finite feature: check the recording's values",
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One table to write: its name (file stem), extractor and parameter overrides."""
+
+    table: str
+    extractor: str
+    params: dict[str, Any]
 
 
 @dataclass
@@ -53,21 +77,83 @@ def load_params(path: Path | None) -> dict[str, dict[str, Any]]:
     return {name: dict(values) for name, values in doc.items()}
 
 
-def _choose(names: list[str] | None, rows: list[dict[str, Any]]) -> list[str]:
-    if names:
-        unknown = [n for n in names if n not in EXTRACTORS]
-        if unknown:
-            msg = f"--extractor {unknown[0]!r}: unknown (available: {', '.join(EXTRACTORS)})"
-            raise ConfigError(msg)
-        return list(dict.fromkeys(names))
-    present = {m for r in rows for m, n in (r["tables"] or []) if n}
-    chosen = [AUTO[m] for m in AUTO if m in present and AUTO[m] in EXTRACTORS]
+def _present(rows: list[dict[str, Any]]) -> set[str]:
+    return {m for r in rows for m, n in (r["tables"] or []) if n}
+
+
+def _auto(rows: list[dict[str, Any]], modalities: list[str] | None) -> list[Job]:
+    """The default extractors: by capture modality, or for each ``modalities`` entry."""
+    present = _present(rows)
+    if modalities:
+        return [Job(f"{SIGNAL_AUTO[m]}@{m}", SIGNAL_AUTO[m], {"modality": m}) for m in modalities]
+    jobs = [Job(AUTO[m], AUTO[m], {}) for m in AUTO if m in present and AUTO[m] in EXTRACTORS]
+    if "ft" not in present:  # robots without foot F/T: IMU and joints get signal windows
+        jobs += [Job(f"signal-window@{m}", "signal-window", {"modality": m})
+                 for m in ("imu", "joints") if m in present]  # fmt: skip
     if "imu" in present and "gait" in present and "ft" not in present:
-        chosen.append("accel-trial")
-    if not chosen:
-        msg = "no capture table an extractor can read; name one with --extractor"
+        jobs.append(Job("accel-trial", "accel-trial", {}))
+    if not jobs:
+        names = ", ".join(sorted(present)) or "none"
+        msg = f"no capture table an extractor can read (tables: {names}); name one with --extractor"
         raise ConfigError(msg)
-    return chosen
+    return jobs
+
+
+def plan(
+    names: list[str] | None,
+    rows: list[dict[str, Any]],
+    *,
+    modalities: list[str] | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
+) -> list[Job]:
+    """The tables to write for ``--extractor`` names (or the defaults) and ``--modality``.
+
+    A multichannel extractor runs once per ``modalities`` entry (tables ``<name>@<m>``); with
+    no ``modalities`` it reads its configured modality, or, when that was left at its default
+    and the captures lack it, every continuous modality they hold (``<name>@<m>``).
+    """
+    bad = [m for m in modalities or [] if m not in SIGNALS]
+    if bad:
+        msg = f"--modality {bad[0]!r}: not a continuous signal (one of: {', '.join(SIGNALS)})"
+        raise ConfigError(msg)
+    if not names:
+        return _auto(rows, modalities)
+    unknown = [n for n in names if n not in EXTRACTORS]
+    if unknown:
+        msg = f"--extractor {unknown[0]!r}: unknown (available: {', '.join(EXTRACTORS)})"
+        raise ConfigError(msg)
+    present = _present(rows)
+    jobs: list[Job] = []
+    for name in dict.fromkeys(names):
+        if name not in MULTICHANNEL:
+            jobs.append(Job(name, name, {}))
+            continue
+        configured = (params or {}).get(name, {}).get("modality")
+        default = EXTRACTORS[name].defaults["modality"]
+        if modalities:
+            chosen = list(modalities)
+        elif configured is not None or default in present or not present & set(SIGNALS):
+            jobs.append(Job(name, name, {}))
+            continue
+        else:
+            chosen = [m for m in SIGNALS if m in present]
+        jobs += [Job(f"{name}@{m}", name, {"modality": m}) for m in chosen]
+    return jobs
+
+
+def _nothing_written(job: Job, modality: str | None, n_rec: int, dropped: Counter[str],
+                     present: set[str]) -> ConfigError:  # fmt: skip
+    """The error of a table with no sample: the reasons counted and the parameter to change."""
+    what = f"{job.table}: 0 samples from {n_rec} recordings"
+    if not dropped:
+        where = f"no {modality} table" if modality else "nothing it reads"
+        tables = ", ".join(sorted(present)) or "none"
+        return ConfigError(f"{what}: {where} in the captures (tables: {tables}); "
+                            "choose one with --modality or --extractor")  # fmt: skip
+    reasons = ", ".join(f"{k}: {v}" for k, v in sorted(dropped.items()))
+    top = max(sorted(dropped), key=lambda k: dropped[k])
+    hint = HINTS.get(top, "see the dropped reasons")
+    return ConfigError(f"{what} (dropped {reasons}); {hint}")
 
 
 def _run_one(
@@ -109,7 +195,7 @@ def _table(blocks: list[FeatureBlock], rows: list[dict[str, Any]], names: list[s
     return pa.table(columns)
 
 
-def _cached(path: Path, meta: dict[str, str]) -> ExtractorSummary | None:
+def _cached(path: Path, name: str, meta: dict[str, str]) -> ExtractorSummary | None:
     """The summary of ``path`` when its metadata matches ``meta``, else ``None``."""
     import pyarrow.parquet as pq
 
@@ -123,7 +209,7 @@ def _cached(path: Path, meta: dict[str, str]) -> ExtractorSummary | None:
     rows = pq.read_metadata(path).num_rows
     names = [n for n in schema.names if n not in KEY_COLUMNS]
     recordings = pq.read_table(path, columns=["recording_id"]).column(0).unique()
-    return ExtractorSummary(meta["terrainctl.extractor"], path, len(recordings), rows, len(names))
+    return ExtractorSummary(name, path, len(recordings), rows, len(names))
 
 
 def ensure_captures(source: Path, out: Path) -> Path:
@@ -146,49 +232,74 @@ def extract_features(
     *,
     extractors: list[str] | None = None,
     params: dict[str, dict[str, Any]] | None = None,
+    modalities: list[str] | None = None,
+    window_s: float | None = None,
+    hop_s: float | None = None,
     jobs: int = 1,
     on_extractor: Callable[[str, int], None] | None = None,
     reuse: bool = False,
 ) -> list[ExtractorSummary]:
     """Run the chosen extractors over every ingested recording of ``captures``.
 
-    With ``reuse``, a table already in ``out`` made by the same extractor version and
-    parameters from the same ``recordings.parquet`` (by hash) is kept as it is.
+    ``modalities`` runs each multichannel extractor once per modality (see :func:`plan`);
+    ``window_s`` / ``hop_s`` cut their signals into time windows (hop = window when only
+    the window is given). A table that would hold no sample is an error (ConfigError)
+    naming the reasons and the parameter to change; it is not written. With ``reuse``, a
+    table already in ``out`` made by the same extractor version and parameters from the
+    same ``recordings.parquet`` (by hash) is kept as it is.
     """
     from joblib import Parallel, delayed
 
     rows = [r for r in read_recordings(captures) if r["error"] is None]
+    if not rows:
+        msg = f"{captures}: no recording was ingested without error; nothing to extract"
+        raise DatasetError(msg)
     inputs = content_sha256(captures / "recordings.parquet")
-    chosen = _choose(extractors, rows)
+    windows: dict[str, Any] = {}
+    if window_s is not None or hop_s is not None:
+        windows["segmentation"] = "window"
+    if window_s is not None:
+        windows["window_s"] = window_s
+        windows["hop_s"] = window_s
+    if hop_s is not None:
+        windows["hop_s"] = hop_s
     summaries = []
-    for name in chosen:
+    for job in plan(extractors, rows, modalities=modalities, params=params):
+        overrides = {**(params or {}).get(job.extractor, {}), **job.params}
+        if job.extractor in MULTICHANNEL:
+            overrides.update(windows)
         try:
-            extractor, merged = resolve(name, (params or {}).get(name))
+            extractor, merged = resolve(job.extractor, overrides)
         except KeyError as err:
             raise ConfigError(str(err.args[0])) from None
-        path = out / f"{name}.parquet"
+        if merged.get("segmentation") == "window" and merged["hop_s"] <= 0:
+            raise ConfigError(f"{job.table}: hop {merged['hop_s']} s must be positive")
+        path = out / f"{job.table}.parquet"
         meta = {
-            "terrainctl.extractor": name,
+            "terrainctl.extractor": job.extractor,
             "terrainctl.extractor_version": extractor.version,
             "terrainctl.params": json.dumps(merged, sort_keys=True),
             "terrainctl.inputs_sha256": inputs,
         }
-        if reuse and (cached := _cached(path, meta)) is not None:
+        if reuse and (cached := _cached(path, job.table, meta)) is not None:
             summaries.append(cached)
             continue
         if on_extractor is not None:
-            on_extractor(name, len(rows))
+            on_extractor(job.table, len(rows))
         blocks: list[FeatureBlock] = Parallel(n_jobs=jobs)(
             delayed(_run_one)(captures, row, extractor, merged) for row in rows
         )
         names = blocks[0].names if blocks else []
         used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
         table = _table([b for b, _ in used], [r for _, r in used], names)
+        summary = ExtractorSummary(job.table, path, len(used), table.num_rows, len(names))
+        for block in blocks:
+            summary.dropped.update(block.dropped)
+        if table.num_rows == 0:
+            raise _nothing_written(job, merged.get("modality"), len(rows), summary.dropped,
+                                   _present(rows))  # fmt: skip
         meta["terrainctl.feature_names_sha256"] = names_sha256(names)
         meta["terrainctl.version"] = __version__
         write_table_atomic(table.replace_schema_metadata(meta), path)
-        summary = ExtractorSummary(name, path, len(used), table.num_rows, len(names))
-        for block in blocks:
-            summary.dropped.update(block.dropped)
         summaries.append(summary)
     return summaries

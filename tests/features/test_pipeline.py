@@ -73,7 +73,7 @@ def test_tactile_steps_from_events_match_direct_computation(captures: Path, tmp_
     )
     meta = table.schema.metadata
     assert meta[b"terrainctl.extractor"] == b"tactile-stats+fft"
-    assert json.loads(meta[b"terrainctl.params"])["samples"] == 400
+    assert json.loads(meta[b"terrainctl.params"])["samples"] == 0  # native: 400 per step
     assert meta[b"terrainctl.feature_names_sha256"].decode() == names_sha256(table.column_names[7:])
 
 
@@ -87,8 +87,9 @@ def test_windows_share_ids_across_modalities(captures: Path, tmp_path: Path) -> 
     imu = pq.read_table(tmp_path / "tactile-fft.parquet").to_pylist()
     key = {(r["sample_id"], r["t_start_ns"], r["t_end_ns"]) for r in ft}
     assert key == {(r["sample_id"], r["t_start_ns"], r["t_end_ns"]) for r in imu}
-    # spans 5.995 s and 3.995 s; 1 s windows every 0.5 s: starts 0..4.5 s and 0..2.5 s
-    assert len(ft) == 10 + 6
+    # 6 s and 4 s of samples (the last one's 5 ms period counted); 1 s windows every 0.5 s:
+    # starts 0..5 s and 0..3 s
+    assert len(ft) == 11 + 7
 
 
 def test_accel_trial_removes_the_bias(captures: Path, tmp_path: Path) -> None:

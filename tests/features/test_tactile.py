@@ -33,12 +33,15 @@ def test_hand_computed_moments() -> None:
     assert m5 == 60.0  # (-3 + 243) / 4
 
 
-def test_constant_channel_is_invalid_not_nan() -> None:
+def test_constant_channel_is_valid_with_zero_moments() -> None:
     x = np.zeros((2, 2, 50))
     x[0, :, ::2] = 1.0
-    x[1, 1] = np.linspace(0, 1, 50)  # channel 0 constant in window 1
+    x[1, 0] = 0.1  # channel 0 constant in window 1 (0.1 is not exact in binary)
+    x[1, 1] = np.linspace(0, 1, 50)
     feats, valid = tactile_stats(x)
-    assert valid.tolist() == [True, False]
+    assert valid.tolist() == [True, True]
+    assert feats[1, :4].tolist() == [0.0, 0.0, 0.0, 0.0]  # var, skew, kurt, m5 of the flat one
+    assert feats[1, 4] == pytest.approx(np.var(np.linspace(0, 1, 50)))
     assert np.isfinite(feats).all()
 
 

@@ -231,6 +231,22 @@ def features(
         list[str] | None,
         typer.Option("--extractor", help="Extractor to run (repeatable; default: by modality)."),
     ] = None,
+    modality: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--modality",
+            help="Signal to read: ft, imu or joints (repeatable or comma list); tables "
+            "<extractor>@<modality>.parquet.",
+        ),
+    ] = None,
+    window: Annotated[
+        float | None,
+        typer.Option("--window", help="Cut signals into windows of SECONDS (native rate).", min=0),
+    ] = None,
+    hop: Annotated[
+        float | None,
+        typer.Option("--hop", help="Seconds between window starts (default: --window).", min=0),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="features.toml with per-extractor parameters.")
     ] = None,
@@ -239,13 +255,17 @@ def features(
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
 ) -> None:
-    """Compute the papers' features: one Parquet table per extractor, one row per sample.
+    """Compute features: one Parquet table per extractor (and modality), one row per sample.
 
-    Without --extractor, each capture modality gets its paper's extractor (ft:
-    tactile-stats+fft, depth: depth-quadtree, ...). See README for every extractor.
+    Without --extractor, each capture modality gets its default extractor (ft:
+    tactile-stats+fft, imu / joints: signal-window, depth: depth-quadtree, ...). See README
+    for every extractor.
     """
     from terrainctl.featurize import ensure_captures, extract_features, load_params
 
+    if (window is not None and window <= 0) or (hop is not None and hop <= 0):
+        raise typer.BadParameter("--window and --hop must be positive seconds")
+    modalities = [m.strip() for m in ",".join(modality or []).split(",") if m.strip()] or None
     params = load_params(config)
     columns = (TextColumn("{task.description}"), TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
@@ -256,8 +276,9 @@ def features(
             bars.update(task, description=f"{name} over {n} recordings")
 
         summaries = extract_features(
-            captures, output, extractors=extractor, params=params, jobs=jobs, on_extractor=show
-        )
+            captures, output, extractors=extractor, params=params, modalities=modalities,
+            window_s=window, hop_s=hop, jobs=jobs, on_extractor=show,
+        )  # fmt: skip
     if as_json:
         doc = [{"extractor": s.name, "path": str(s.path), "recordings": s.recordings,
                 "samples": s.samples, "features": s.features, "dropped": dict(s.dropped)}

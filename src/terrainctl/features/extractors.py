@@ -26,6 +26,9 @@ CHANNELS = {
 }
 
 
+FIXED_SAMPLES = 400  # samples per window of `segmentation = "fixed"` when `samples` = 0
+
+
 def _segments(data: RecordingData, sig: Signal, params: dict[str, Any]) -> tuple[str, Any]:
     """(sample kind, segments (S, 2) ns) for a multichannel signal."""
     mode = params["segmentation"]
@@ -49,23 +52,30 @@ def _segments(data: RecordingData, sig: Signal, params: dict[str, Any]) -> tuple
             sig.t_ns, fz, on_n=params["contact_on_n"], off_n=params["contact_off_n"]
         )
     if mode == "fixed":
-        n = params["samples"]
-        k = len(sig.t_ns) // n if n else 0
+        n = params["samples"] or FIXED_SAMPLES
+        k = len(sig.t_ns) // n
         if k == 0:
             return "step", np.zeros((0, 2), np.int64)
         starts = sig.t_ns[np.arange(k) * n]
         ends = np.append(sig.t_ns[np.arange(1, k) * n], sig.t_ns[k * n - 1] + 1)
         return "step", np.stack([starts, ends], 1).astype(np.int64)
+    # the last sample covers one sample period: 30 s of 100 Hz data hold 15 windows of 2 s
+    period = int(np.median(np.diff(sig.t_ns))) if len(sig.t_ns) > 1 else 0
+    end = max(data.t_end_ns, int(sig.t_ns[-1]) + period - 1) if len(sig.t_ns) else data.t_end_ns
     return "window", seg.time_windows(
-        data.t_start_ns, data.t_end_ns, duration_s=params["window_s"], hop_s=params["hop_s"]
+        data.t_start_ns, end, duration_s=params["window_s"], hop_s=params["hop_s"]
     )
 
 
 def _windows(
-    data: RecordingData, params: dict[str, Any]
+    data: RecordingData, params: dict[str, Any], sig: Signal | None = None
 ) -> tuple[str, NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_], Counter[str], list[str]]:
-    """Cut the signal into equal-length windows (S, C, N) with a validity mask."""
-    sig = data.signals[params["modality"]]
+    """Cut the signal into equal-length windows (S, C, N) with a validity mask.
+
+    ``samples`` = 0 keeps the native rate: every window is resampled to the median sample
+    count of the recording's windows (a ±1-sample jitter), never up- or downsampled.
+    """
+    sig = sig if sig is not None else data.signals[params["modality"]]
     kind, segments = _segments(data, sig, params)
     ranges = seg.slice_signal(sig.t_ns, segments)
     counts = ranges[:, 1] - ranges[:, 0]
@@ -97,11 +107,7 @@ def run_tactile(data: RecordingData, params: dict[str, Any], *, which: str) -> F
     kind, segments, windows, valid, dropped, _ = _windows(data, params)
     parts = []
     if "stats" in which:
-        stats, ok = tactile.tactile_stats(windows)
-        parts.append(stats)
-        if n_flat := int((valid & ~ok).sum()):
-            dropped["constant_channel"] += n_flat
-        valid &= ok
+        parts.append(tactile.tactile_stats(windows)[0])
     if "fft" in which:
         if windows.shape[2] < 2 * params["fft_bins"] + 1:
             dropped["window_too_short_for_fft"] += int(valid.sum())
@@ -263,3 +269,63 @@ def run_accel_trial(data: RecordingData, params: dict[str, Any]) -> FeatureBlock
     else:
         dropped["trial_without_finite_samples"] += 1
     return keep("trial", ACCEL_NAMES, np.array([[lo, hi]], np.int64), values, valid, dropped)
+
+
+def _with_derived(sig: Signal, modality: str) -> tuple[Signal, list[str]]:
+    """``sig`` with the derived channels of :func:`signal.derived_channels` appended, and
+    their names."""
+    from terrainctl.features import signal
+
+    extra, names = signal.derived_channels(sig.values, sig.channels, modality)
+    if not names:
+        return sig, []
+    values = np.concatenate([sig.values, extra], axis=1)
+    return Signal(sig.t_ns, values, sig.channels + names), names
+
+
+def _signal_names(raw: list[str], derived: list[str], params: dict[str, Any]) -> list[str]:
+    """Columns of ``signal-window``: per channel (raw + derived), correlations, ratios."""
+    from terrainctl.features import signal
+
+    ratios = [f"{j}_effort_per_speed" for j in signal.joint_names(raw, "velocity")
+              if f"{j}_effort" in raw]  # fmt: skip
+    return (signal.names(raw + derived, bands=params["bands"])
+            + signal.correlation_names(raw) + ratios)  # fmt: skip
+
+
+def run_signal_window(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``signal-window``: :func:`signal.signal_features` on native-rate windows of one modality.
+
+    The modality's channels plus its derived channels each get level, spread, shape, band
+    log-PSD and spectral shape; the correlations are over the recorded channels only; joints
+    with velocity and effort add effort per unit speed.
+    """
+    from terrainctl.features import signal
+
+    modality = params["modality"]
+    raw = data.signals.get(modality)
+    if raw is None or not len(raw.t_ns):
+        channels = CHANNELS.get(modality, [])
+        derived = signal.derived_channels(np.zeros((0, len(channels))), channels, modality)[1]
+        return FeatureBlock.empty("window", _signal_names(channels, derived, params))
+    sig, derived = _with_derived(raw, modality)
+    names = _signal_names(raw.channels, derived, params)
+    kind, segments, windows, valid, dropped, _ = _windows(data, params, sig)
+    if not len(segments):
+        dropped["no_whole_window"] += 1
+        return keep(kind, names, segments, np.zeros((0, len(names))), valid, dropped)
+    if windows.shape[2] < MIN_SIGNAL_SAMPLES:
+        dropped["too_few_samples"] += int(valid.sum())
+        return keep(kind, names, segments, np.zeros((len(segments), len(names))),
+                    np.zeros(len(segments), bool), dropped)  # fmt: skip
+    rate = windows.shape[2] / ((segments[:, 1] - segments[:, 0]) / 1e9)
+    n_raw = len(raw.channels)
+    feats = signal.signal_features(windows, rate_hz=rate, bands=params["bands"],
+                                   fraction=params["welch_fraction"], correlate=n_raw)  # fmt: skip
+    ratios, _ = signal.effort_per_speed(windows[:, :n_raw], raw.channels,
+                                        speed_floor=params["speed_floor"])  # fmt: skip
+    values = np.concatenate([feats, ratios], axis=1)
+    return keep(kind, names, segments, values, valid, dropped)
+
+
+MIN_SIGNAL_SAMPLES = 8  # the shortest window the Welch spectrum accepts

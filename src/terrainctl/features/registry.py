@@ -16,7 +16,7 @@ Runner = Callable[[RecordingData, dict[str, Any]], FeatureBlock]
 _MULTICHANNEL = {
     "modality": "ft",  # ft, imu or joints
     "segmentation": "auto",  # auto, step, contact, fixed, window
-    "samples": 400,  # samples per window after resampling (0 = median count)
+    "samples": 0,  # samples per window after resampling (0 = native: the median count)
     "min_fraction": 0.8,  # windows with fewer than this × samples are dropped
     "window_s": 1.7,
     "hop_s": 0.5,
@@ -24,6 +24,21 @@ _MULTICHANNEL = {
     "contact_off_n": 2.0,
     "fft_bins": 24,
 }
+
+
+_SIGNAL = {
+    **_MULTICHANNEL,
+    "modality": "imu",  # ft, imu or joints
+    "segmentation": "window",
+    "hop_s": 1.7,  # non-overlapping windows
+    "bands": 8,  # equal Welch bands over 0..Nyquist
+    "welch_fraction": 0.5,  # Welch segment length as a fraction of the window
+    "speed_floor": 1e-3,  # |velocity| below which effort per speed divides by this
+}
+del _SIGNAL["fft_bins"]
+
+# extractors whose `modality` parameter picks one continuous signal
+MULTICHANNEL = ("tactile-stats", "tactile-fft", "tactile-stats+fft", "signal-window")
 
 
 @dataclass(frozen=True)
@@ -49,6 +64,10 @@ EXTRACTORS: dict[str, Extractor] = {
                   "|FFT| bins 1..24 per channel (DC dropped)"),
         Extractor("tactile-stats+fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="stats+fft"), "tactile-stats and tactile-fft"),
+        Extractor("signal-window", "1", ("ft", "imu", "joints", "gait"), _SIGNAL,
+                  ex.run_signal_window,
+                  "any signal: level, spread, shape, Welch band log-PSD, spectral shape, "
+                  "correlations, derived channels"),
         Extractor("depth-quadtree", "1", ("depth",), {"level": 3, "filter": True},
                   ex.run_depth_quadtree,
                   "seed 002: Eq. 4 confidence filter, quadtree min/max/mean/std"),

@@ -6,8 +6,9 @@ are *population* moments (divide by N, like ``scipy.stats.moment`` and ``skew`` 
 moment is the raw moment, not standardised. FFT features are ``|rfft(x)|`` bins 1..24
 (the DC bin dropped) of each channel, unnormalised.
 
-A window with a constant channel has no skewness or kurtosis: :func:`tactile_stats` marks
-it invalid (the caller drops and counts it) instead of returning NaN.
+A constant channel (a wheel held at one speed) is a valid window: its variance and 5th
+moment are 0 and, where Eq. 2 divides by a zero variance, its skewness and kurtosis are
+set to 0 (never NaN). Every other value is Eq. 2 exactly.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ def _check(windows: NDArray[np.float64], min_samples: int) -> NDArray[np.float64
 def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Per channel variance, skewness, kurtosis, 5th central moment.
 
-    Returns (features (W, 4·C) ordered channel by channel as :data:`STATS`, valid (W,)).
+    Returns (features (W, 4·C) ordered channel by channel as :data:`STATS`, valid (W,));
+    ``valid`` is all True (a constant channel has skewness and kurtosis 0), kept for callers.
     """
     x = _check(windows, 2)
     d = x - x.mean(axis=2, keepdims=True)
@@ -41,13 +43,13 @@ def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     m3 = (d2 * d).mean(axis=2)
     m4 = (d2 * d2).mean(axis=2)
     m5 = (d2 * d2 * d).mean(axis=2)
-    valid = np.all(m2 > 0, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        skew = m3 / m2**1.5
-        kurt = m4 / (m2 * m2) - 3.0
+    flat = np.sqrt(m2) <= 1e-12 * np.abs(x).max(axis=2)  # constant up to rounding
+    safe = np.where(flat, 1.0, m2)
+    skew = np.where(flat, 0.0, m3 / safe**1.5)
+    kurt = np.where(flat, 0.0, m4 / (safe * safe) - 3.0)
+    m2, m5 = np.where(flat, 0.0, m2), np.where(flat, 0.0, m5)
     out = np.stack([m2, skew, kurt, m5], axis=2).reshape(len(x), 4 * x.shape[1])
-    out[~valid] = 0.0
-    return out, valid
+    return out, np.ones(len(x), dtype=bool)
 
 
 def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
