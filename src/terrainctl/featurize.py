@@ -289,6 +289,13 @@ def extract_features(
         blocks: list[FeatureBlock] = Parallel(n_jobs=jobs)(
             delayed(_run_one)(captures, row, extractor, merged) for row in rows
         )
+        if extractor.finish is not None:
+            has_train = any(r["split"] == "train" for r in rows)
+            fit = [r["split"] == "train" or not has_train for r in rows]
+            try:
+                blocks = extractor.finish(blocks, fit, merged)
+            except (ValueError, KeyError) as err:
+                raise FeatureError(f"extractor {extractor.name}: {err}") from None
         names = blocks[0].names if blocks else []
         used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
         table = _table([b for b, _ in used], [r for _, r in used], names)

@@ -28,6 +28,7 @@ class FeatureBlock:
     values: NDArray[np.float64]
     ordinals: NDArray[np.int64]
     dropped: Counter[str] = field(default_factory=Counter)
+    window_shape: tuple[int, int] | None = None  # (C, N) when values are raw windows (C·N)
 
     @classmethod
     def empty(cls, kind: str, names: list[str]) -> FeatureBlock:

@@ -329,3 +329,63 @@ def run_signal_window(data: RecordingData, params: dict[str, Any]) -> FeatureBlo
 
 
 MIN_SIGNAL_SAMPLES = 8  # the shortest window the Welch spectrum accepts
+
+
+def run_rocket_windows(data: RecordingData, params: dict[str, Any]) -> FeatureBlock:
+    """``minirocket``, per recording: the native-rate windows of one modality, raw.
+
+    Values are the windows flattened (S, C·N) with ``window_shape`` (C, N);
+    :func:`finish_minirocket` turns the windows of every recording into features.
+    """
+    from terrainctl.features import rocket
+
+    names = rocket.names(params["num_kernels"], params["modality"])
+    sig = data.signals.get(params["modality"])
+    if sig is None or not len(sig.t_ns):
+        return FeatureBlock.empty("window", names)
+    kind, segments, windows, valid, dropped, channels = _windows(data, params)
+    if not len(segments):
+        dropped["no_whole_window"] += 1
+    elif windows.shape[2] < rocket.MIN_LENGTH:
+        dropped["too_few_samples"] += int(valid.sum())
+        valid[:] = False
+    block = keep(kind, names, segments, windows.reshape(len(windows), -1), valid, dropped)
+    block.window_shape = (len(channels), windows.shape[2])
+    return block
+
+
+def finish_minirocket(
+    blocks: list[FeatureBlock], fit: list[bool], params: dict[str, Any]
+) -> list[FeatureBlock]:
+    """MiniRocket over the raw windows of every recording's block (see :mod:`rocket`).
+
+    Windows are resampled to the most common length; the transform is fitted on the blocks
+    marked in ``fit`` (no labels are used), with ``params["seed"]``.
+    """
+    from terrainctl.features import rocket
+
+    shapes = [b.window_shape for b in blocks if b.window_shape is not None and len(b.ordinals)]
+    if not shapes:
+        return blocks
+    lengths = [n for _, n in shapes]
+    target = max(sorted(set(lengths)), key=lambda n: (lengths.count(n), n))
+    cubes = []
+    for b in blocks:
+        if b.window_shape is None or not len(b.ordinals):
+            cubes.append(np.zeros((0, shapes[0][0], target)))
+            continue
+        c, n = b.window_shape
+        cube = b.values.reshape(len(b.values), c, n)
+        if n != target:  # one resampling for all windows and channels
+            cube = np.stack([seg.resample_window(w.T, target).T for w in cube])
+        cubes.append(cube)
+    chosen = [cube for cube, f in zip(cubes, fit, strict=True) if f and len(cube)]
+    every = np.concatenate(cubes)
+    values = rocket.minirocket(np.concatenate(chosen or cubes), every,
+                               num_kernels=params["num_kernels"], seed=params["seed"])  # fmt: skip
+    bounds = np.cumsum([0, *(len(cube) for cube in cubes)])
+    for b, lo, hi in zip(blocks, bounds[:-1], bounds[1:], strict=True):
+        b.values = values[lo:hi]
+        b.names = rocket.names(params["num_kernels"], params["modality"])
+        b.window_shape = None
+    return blocks

@@ -12,6 +12,8 @@ from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.inputs import RecordingData
 
 Runner = Callable[[RecordingData, dict[str, Any]], FeatureBlock]
+# after every recording ran: (blocks, fit on this recording?, params) → blocks
+Finisher = Callable[[list[FeatureBlock], list[bool], dict[str, Any]], list[FeatureBlock]]
 
 _MULTICHANNEL = {
     "modality": "ft",  # ft, imu or joints
@@ -36,9 +38,23 @@ _SIGNAL = {
     "speed_floor": 1e-3,  # |velocity| below which effort per speed divides by this
 }
 del _SIGNAL["fft_bins"]
+_ROCKET = {
+    key: _SIGNAL[key]
+    for key in (
+        "modality",
+        "segmentation",
+        "samples",
+        "min_fraction",
+        "window_s",
+        "hop_s",
+        "contact_on_n",
+        "contact_off_n",
+    )
+}
+_ROCKET.update({"num_kernels": 10_000, "seed": 0})  # fmt: skip
 
 # extractors whose `modality` parameter picks one continuous signal
-MULTICHANNEL = ("tactile-stats", "tactile-fft", "tactile-stats+fft", "signal-window")
+MULTICHANNEL = ("tactile-stats", "tactile-fft", "tactile-stats+fft", "signal-window", "minirocket")
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,7 @@ class Extractor:
     defaults: dict[str, Any]
     run: Runner
     summary: str
+    finish: Finisher | None = None  # a dataset-level step over every recording's block
 
 
 EXTRACTORS: dict[str, Extractor] = {
@@ -68,6 +85,10 @@ EXTRACTORS: dict[str, Extractor] = {
                   ex.run_signal_window,
                   "any signal: level, spread, shape, Welch band log-PSD, spectral shape, "
                   "correlations, derived channels"),
+        Extractor("minirocket", "1", ("ft", "imu", "joints", "gait"), _ROCKET,
+                  ex.run_rocket_windows,
+                  "MiniRocket (sktime) over native-rate windows, fitted on the train split",
+                  finish=ex.finish_minirocket),
         Extractor("depth-quadtree", "1", ("depth",), {"level": 3, "filter": True},
                   ex.run_depth_quadtree,
                   "seed 002: Eq. 4 confidence filter, quadtree min/max/mean/std"),

@@ -76,7 +76,8 @@ def welch_psd(windows: Any, *, fraction: float = 0.5) -> tuple[Array, Array]:
     """One-sided Welch PSD per channel: (frequencies (F,) in cycles/sample, psd (W, C, F)).
 
     ``nperseg = max(8, round(fraction·N))`` (at most N), Hann window, 50 % overlap, each
-    segment's mean removed; density scaling, so ``sum(psd)·df`` is the variance.
+    segment's mean removed; density scaling, so ``sum(psd)·df`` is the variance (0 for a
+    constant channel).
     """
     from scipy.signal import welch
 
@@ -85,7 +86,9 @@ def welch_psd(windows: Any, *, fraction: float = 0.5) -> tuple[Array, Array]:
     nperseg = min(n, max(8, round(fraction * n)))
     freqs, psd = welch(x, fs=1.0, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
                        detrend="constant", scaling="density", axis=-1)  # fmt: skip
-    return np.asarray(freqs, dtype=np.float64), np.asarray(psd, dtype=np.float64)
+    psd = np.asarray(psd, dtype=np.float64)
+    psd[_flat(x, x.std(axis=2))] = 0.0  # rounding noise of a constant channel is no power
+    return np.asarray(freqs, dtype=np.float64), psd
 
 
 def band_matrix(freqs: Array, bands: int) -> Array:
