@@ -15,7 +15,8 @@ Scores: accuracy pooled over folds of GroupKFold(5) by run (the honest number) a
 StratifiedKFold(5, shuffle, seed 0) over windows (leaky: windows of one run on both
 sides; the number papers publish). ``fit s`` is the median wall time of one fit on all
 windows (3 repeats). vulpi's DIRT_ROAD has a single run, so it is dropped (grouped CV
-cannot score it). Models are scikit-learn estimators named as terrainctl's.
+cannot score it). Models: see :func:`models`. MiniRocket's transform is fitted without
+labels on all windows (as ``features`` does without a train split), its ridge per fold.
 
 Usage: python benchmarks/bench_real.py [--data ../shared/realterrain] [--work DIR]
        [--sets vulpi,hapmat] [--models svm-rbf,...] [--json OUT]
@@ -101,20 +102,31 @@ def baseline_matrix(captures: Path, table: FeatureTable, modalities: list[str],
 
 
 def models(names: list[str], seed: int) -> dict[str, Any]:
+    """terrainctl's model pipelines (``terrainctl.models``) at fixed parameters: svm-rbf at
+    the baseline's C = 10, gamma = scale (so the rows differ by their features only); a
+    name terrainctl does not have yet is the scikit-learn estimator of that name."""
     from sklearn.ensemble import ExtraTreesClassifier, HistGradientBoostingClassifier
-    from sklearn.linear_model import LogisticRegression, RidgeClassifierCV
+    from sklearn.linear_model import RidgeClassifierCV
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
-    from sklearn.svm import SVC
 
-    every = {
-        "svm-rbf": make_pipeline(StandardScaler(), SVC(C=10, gamma="scale")),
-        "logistic": make_pipeline(StandardScaler(), LogisticRegression(C=1.0, max_iter=2000)),
-        "extra-trees": ExtraTreesClassifier(500, random_state=seed, n_jobs=-1),
-        "hgb": HistGradientBoostingClassifier(random_state=seed),
-        "ridge": make_pipeline(StandardScaler(), RidgeClassifierCV(np.logspace(-3, 3, 10))),
+    from terrainctl.models import MODELS, build_pipeline
+
+    fallback = {
+        "extra-trees": lambda: ExtraTreesClassifier(500, random_state=seed, n_jobs=-1),
+        "hgb": lambda: HistGradientBoostingClassifier(random_state=seed),
+        "ridge": lambda: make_pipeline(StandardScaler(), RidgeClassifierCV(np.logspace(-3, 3, 10))),
     }
-    return {n: every[n] for n in names}
+    out = {}
+    for name in names:
+        if name in MODELS and name != "ridge":
+            pipe = build_pipeline(MODELS[name], scaler="standard", seed=seed)
+            if name == "svm-rbf":
+                pipe.set_params(clf__C=10.0, clf__gamma="scale")
+            out[name] = pipe
+        else:
+            out[name] = fallback[name]()
+    return out
 
 
 def score(model: Any, x: NDArray[np.float64], y: NDArray[Any], groups: NDArray[Any],
@@ -143,7 +155,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "realterrain")
     parser.add_argument("--work", type=Path, default=HERE / "out" / "real")
     parser.add_argument("--sets", default="vulpi,hapmat")
-    parser.add_argument("--models", default="svm-rbf,logistic,extra-trees")
+    parser.add_argument("--models", default="svm-rbf,logistic,extra-trees")  # also: hgb
     parser.add_argument("--minirocket", action="store_true", help="Also the minirocket extractor.")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path)

@@ -33,7 +33,7 @@ def test_band_power_centroid_and_rolloff_of_a_sine() -> None:
     x = _sine()[None, None]
     psd = signal.band_log_psd(x, bands=8)[0, 0]  # 8 bands of 6.25 Hz up to 50 Hz
     assert int(np.argmax(psd)) == 3  # 20 Hz lies in 18.75–25 Hz
-    power = 10.0 ** psd - signal.LOG_FLOOR
+    power = 10.0**psd - signal.LOG_FLOOR
     assert power.sum() == pytest.approx(2.0, rel=0.02)  # the variance A²/2
     # Hann: the 20 Hz bin holds 4/6 of the power, bins 19 and 21 Hz 1/6 each; bin 19 Hz
     # (18.5–19.5 Hz) is one quarter below the 18.75 Hz band edge

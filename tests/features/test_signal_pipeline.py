@@ -26,16 +26,24 @@ WHEELS = ["left_wheel", "right_wheel"]
 def _robot(name: str, label: str, seed: int) -> SynthRecording:
     rng = np.random.default_rng(seed)
     n_imu, n_joints = round(SECONDS * 50), round(SECONDS * 15)
-    imu = {"orientation": np.tile([0.0, 0.0, 0.0, 1.0], (n_imu, 1)),
-           "angular_velocity": rng.normal(scale=0.1, size=(n_imu, 3)),
-           "linear_acceleration": rng.normal(scale=0.5, size=(n_imu, 3)) + [0.0, 0.0, 9.81]}
-    velocity = np.column_stack([np.full(n_joints, 0.5),  # left wheel held at 0.5 rad/s
-                                0.25 + rng.normal(scale=0.01, size=n_joints)])
+    imu = {
+        "orientation": np.tile([0.0, 0.0, 0.0, 1.0], (n_imu, 1)),
+        "angular_velocity": rng.normal(scale=0.1, size=(n_imu, 3)),
+        "linear_acceleration": rng.normal(scale=0.5, size=(n_imu, 3)) + np.array([0, 0, 9.81]),
+    }
+    velocity = np.column_stack(
+        [
+            np.full(n_joints, 0.5),  # left wheel held at 0.5 rad/s
+            0.25 + rng.normal(scale=0.01, size=n_joints),
+        ]
+    )
     effort = np.column_stack([np.full(n_joints, 2.0), np.full(n_joints, 1.0)])
     joints = {"name": WHEELS, "position": np.zeros((n_joints, 0)), "velocity": velocity,
               "effort": effort}  # fmt: skip
-    streams = [Stream("/imu/data", "imu", stamps(T0, n_imu, 50.0), imu, "imu_link"),
-               Stream("/wheels/joint_states", "joint_state", stamps(T0, n_joints, 15.0), joints)]
+    streams = [
+        Stream("/imu/data", "imu", stamps(T0, n_imu, 50.0), imu, "imu_link"),
+        Stream("/wheels/joint_states", "joint_state", stamps(T0, n_joints, 15.0), joints),
+    ]
     return SynthRecording(name, label, streams, split="train", group=name)
 
 
@@ -57,8 +65,9 @@ def test_default_extractor_per_modality_and_the_join(captures: Path, tmp_path: P
     joints = read_feature_table(tmp_path / "signal-window@joints.parquet")
     assert imu.keys["sample_id"].tolist() == joints.keys["sample_id"].tolist()
     assert (imu.keys["t_end_ns"] - imu.keys["t_start_ns"] == 1_700_000_000).all()
-    assert imu.X.shape[1] == 8 * 23 + 15  # 6 axes + |a| + |ω|; 15 axis pairs
-    assert joints.X.shape[1] == 6 * 23 + 6 + 2  # 4 + 2 lr diffs; 6 pairs; 2 ratios
+    # 12 stats + 12 bands + 3 spectral per channel: 6 axes + |a| + |ω|; 15 axis pairs
+    assert imu.X.shape[1] == 8 * 27 + 15
+    assert joints.X.shape[1] == 6 * 27 + 6 + 2  # 4 + 2 lr diffs; 6 pairs; 2 ratios
     col = {n: i for i, n in enumerate(joints.names)}
     held = joints.X[:, col["left_wheel_velocity_std"]]
     assert held.tolist() == [0.0] * 12  # the constant wheel is kept, its std 0
@@ -77,8 +86,10 @@ def test_cli_modality_window_hop_and_json(captures: Path, tmp_path: Path) -> Non
     assert result.exit_code == 0, result.output
     doc = {d["extractor"]: d for d in json.loads(result.stdout)}
     # 10.2 s of samples: 2 s windows every 1 s start at 0..8 s → 9 per recording
-    assert {k: v["samples"] for k, v in doc.items()} == {"signal-window@imu": 18,
-                                                         "signal-window@joints": 18}
+    assert {k: v["samples"] for k, v in doc.items()} == {
+        "signal-window@imu": 18,
+        "signal-window@joints": 18,
+    }
     meta = pq.read_schema(tmp_path / "signal-window@joints.parquet").metadata
     params = json.loads(meta[b"terrainctl.params"])
     assert (params["modality"], params["window_s"], params["hop_s"]) == ("joints", 2.0, 1.0)

@@ -33,7 +33,7 @@ _SIGNAL = {
     "modality": "imu",  # ft, imu or joints
     "segmentation": "window",
     "hop_s": 1.7,  # non-overlapping windows
-    "bands": 8,  # equal Welch bands over 0..Nyquist
+    "bands": 12,  # equal Welch bands over 0..Nyquist
     "welch_fraction": 0.5,  # Welch segment length as a fraction of the window
     "speed_floor": 1e-3,  # |velocity| below which effort per speed divides by this
 }
