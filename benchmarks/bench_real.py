@@ -172,7 +172,7 @@ def main() -> None:
         y, groups = sig.keys["label"].astype(str), sig.keys["group"].astype(str)
         candidates: dict[str, NDArray[np.float64]] = {
             "baseline moments": baseline_matrix(captures, sig, spec["modalities"], fft=False),
-            "baseline moments+|FFT|": baseline_matrix(captures, sig, spec["modalities"], fft=True),
+            "baseline moments+fft": baseline_matrix(captures, sig, spec["modalities"], fft=True),
             "signal-window": sig.X,
         }
         if args.minirocket:

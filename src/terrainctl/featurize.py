@@ -38,7 +38,7 @@ SIGNAL_AUTO = {"ft": "tactile-stats+fft", "imu": "signal-window", "joints": "sig
 
 # why a run wrote no sample → what to change
 HINTS = {
-    "too_few_samples": "windows hold fewer than min_fraction × samples samples: set samples = 0 "
+    "too_few_samples": "windows hold fewer samples than min_fraction × samples: set samples = 0 "
     "(native rate) or lower min_fraction, or use a longer --window",
     "no_whole_window": "every recording is shorter than one window: use a shorter --window",
     "window_too_short_for_fft": "windows are shorter than 2 × fft_bins + 1 samples: lower "
