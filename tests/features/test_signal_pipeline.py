@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from terrainctl.cli import app
 from terrainctl.errors import ConfigError
-from terrainctl.featurize import extract_features
+from terrainctl.featurize import extract_features, load_params
 from terrainctl.ingest import ingest
 from terrainctl.io.feature_tables import join_tables, read_feature_table
 from terrainctl.io.synth_writer import write_manifest, write_recording
@@ -133,3 +133,15 @@ def test_minirocket_same_seed_same_bytes(captures: Path, tmp_path: Path) -> None
     table = read_feature_table(tmp_path / "a" / "minirocket@imu.parquet")
     assert table.names[0] == "imu_mr0000"
     assert ((table.X >= 0) & (table.X <= 1)).all()  # proportions of positive values
+
+
+def test_readme_features_toml_example_loads(tmp_path: Path) -> None:
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = readme.split('```toml\n["tactile-stats+fft"]', 1)[1].split("```", 1)[0]
+    block = '["tactile-stats+fft"]' + block  # the features.toml example, as printed
+    (tmp_path / "features.toml").write_text(block)
+    params = load_params(tmp_path / "features.toml")
+    assert params["tactile-stats+fft"]["window_s"] == 1.7 and params["signal-window"]["bands"] == 16
+    (tmp_path / "bad.toml").write_text("[signal-window]\nbands = 0\n")
+    with pytest.raises(ConfigError, match="signal-window/bands: 0 is less than the minimum"):
+        load_params(tmp_path / "bad.toml")
