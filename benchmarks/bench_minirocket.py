@@ -43,12 +43,18 @@ def dump(captures: Path, out: Path) -> None:
             groups += [row["recording_id"]] * len(block.ordinals)
             ids += block.sample_ids(row["recording_id"])
         n = max(x.shape[2] for x in cubes)  # one length: stretch the few one sample shorter
-        grid = np.linspace(0.0, 1.0, n)
-        same = [x if x.shape[2] == n else np.apply_along_axis(
-            lambda v: np.interp(grid, np.linspace(0.0, 1.0, len(v)), v), 2, x) for x in cubes]  # fmt: skip
+        same = [_stretch(x, n) for x in cubes]
         arrays |= {f"{modality}_x": np.concatenate(same), f"{modality}_y": np.array(labels),
                    f"{modality}_g": np.array(groups), f"{modality}_id": np.array(ids)}  # fmt: skip
     np.savez(out, **arrays)
+
+
+def _stretch(x: NDArray[Any], n: int) -> NDArray[Any]:
+    """(W, C, M) windows linearly resampled to (W, C, n)."""
+    if x.shape[2] == n:
+        return x
+    old, new = np.linspace(0.0, 1.0, x.shape[2]), np.linspace(0.0, 1.0, n)
+    return np.apply_along_axis(lambda v: np.interp(new, old, v), 2, x)
 
 
 def _factory(lib: str, kernels: int) -> Any:
