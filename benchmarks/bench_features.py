@@ -7,6 +7,8 @@
 - tactile-stats+fft on 6x400 windows: terrainctl against tsfresh (MinimalFCParameters plus
   fft_coefficient abs for 24 coefficients) on the same windows, when tsfresh is installed
   (`pip install tsfresh`; it is not a dependency of terrainctl).
+- signal-window on 6x170 windows (1.7 s at 100 Hz): vectorised over windows against the
+  same functions called once per window.
 - cloud-patch (patches/s) and bounce (frames/s) when those extractors are present.
 
 Usage: python benchmarks/bench_features.py [--repeat 5] [--quick]
@@ -26,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrainctl.features.depth import confidence_filter, confidence_filter_frames, quadtree_features
+from terrainctl.features.signal import signal_features
 
 PAPER_MS = {3: 2.0, 5: 8.3}
 
@@ -154,7 +157,21 @@ def main() -> int:
         rate_ts = len(small) / t_ts
         print(f"  tsfresh (Minimal + 24 |FFT| coefficients, n_jobs=0): {rate_ts:,.0f} windows/s; "
               f"ratio {n_win / t_ours / rate_ts:,.0f}x (target >= 25x)")  # fmt: skip
+    n_sig = 500 if args.quick else 5000
+    imu = windows(n_sig)[:, :, :170]  # 1.7 s of 100 Hz IMU
+    print(f"\nsignal-window, {n_sig} windows 6x170 at 100 Hz (windows/s, medians)")
+    t_sig = median_time(lambda: signal_features(imu, rate_hz=100.0, bands=12), repeat)[0]
+    t_loop = median_time(lambda: signal_loop(imu[:500], 100.0, 12), max(1, repeat // 2))[0]
+    rate_loop = 500 / t_loop
+    print(f"  terrainctl (vectorised): {n_sig / t_sig:,.0f} windows/s; one window at a time "
+          f"(same functions in a loop): {rate_loop:,.0f} windows/s; "
+          f"ratio {n_sig / t_sig / rate_loop:,.1f}x")  # fmt: skip
     return 0
+
+
+def signal_loop(x: NDArray[np.float64], rate: float, bands: int) -> Any:
+    """The per-window loop a user would write: the same features, one window per call."""
+    return [signal_features(w[None], rate_hz=rate, bands=bands) for w in x]
 
 
 if __name__ == "__main__":
