@@ -120,6 +120,7 @@ def test_a_run_writing_no_sample_is_an_error(captures: Path, tmp_path: Path) -> 
     assert not list(tmp_path.glob("*.parquet"))  # nothing half-written
 
 
+@pytest.mark.slow
 def test_minirocket_same_seed_same_bytes(captures: Path, tmp_path: Path) -> None:
     def run(out: Path, seed: int) -> bytes:
         params = {"minirocket": {"num_kernels": 84, "seed": seed}}
