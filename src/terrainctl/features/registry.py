@@ -70,16 +70,17 @@ class Extractor:
     finish: Finisher | None = None  # a dataset-level step over every recording's block
 
 
+# tactile-* version 2: a constant channel is kept (skewness, kurtosis 0), samples = 0 native
 EXTRACTORS: dict[str, Extractor] = {
     e.name: e
     for e in (
-        Extractor("tactile-stats", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-stats", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="stats"),
                   "seed 000 Eq. 2: variance, skewness, kurtosis, 5th moment per channel"),
-        Extractor("tactile-fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-fft", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="fft"),
                   "|FFT| bins 1..24 per channel (DC dropped)"),
-        Extractor("tactile-stats+fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-stats+fft", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="stats+fft"), "tactile-stats and tactile-fft"),
         Extractor("signal-window", "1", ("ft", "imu", "joints", "gait"), _SIGNAL,
                   ex.run_signal_window,
