@@ -12,11 +12,13 @@ from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.inputs import RecordingData
 
 Runner = Callable[[RecordingData, dict[str, Any]], FeatureBlock]
+# after every recording ran: (blocks, fit on this recording?, params) → blocks
+Finisher = Callable[[list[FeatureBlock], list[bool], dict[str, Any]], list[FeatureBlock]]
 
 _MULTICHANNEL = {
     "modality": "ft",  # ft, imu or joints
     "segmentation": "auto",  # auto, step, contact, fixed, window
-    "samples": 400,  # samples per window after resampling (0 = median count)
+    "samples": 0,  # samples per window after resampling (0 = native: the median count)
     "min_fraction": 0.8,  # windows with fewer than this × samples are dropped
     "window_s": 1.7,
     "hop_s": 0.5,
@@ -24,6 +26,35 @@ _MULTICHANNEL = {
     "contact_off_n": 2.0,
     "fft_bins": 24,
 }
+
+
+_SIGNAL = {
+    **_MULTICHANNEL,
+    "modality": "imu",  # ft, imu or joints
+    "segmentation": "window",
+    "hop_s": 1.7,  # non-overlapping windows
+    "bands": 12,  # equal Welch bands over 0..Nyquist
+    "welch_fraction": 0.5,  # Welch segment length as a fraction of the window
+    "speed_floor": 1e-3,  # |velocity| below which effort per speed divides by this
+}
+del _SIGNAL["fft_bins"]
+_ROCKET = {
+    key: _SIGNAL[key]
+    for key in (
+        "modality",
+        "segmentation",
+        "samples",
+        "min_fraction",
+        "window_s",
+        "hop_s",
+        "contact_on_n",
+        "contact_off_n",
+    )
+}
+_ROCKET.update({"num_kernels": 10_000, "seed": 0})  # fmt: skip
+
+# extractors whose `modality` parameter picks one continuous signal
+MULTICHANNEL = ("tactile-stats", "tactile-fft", "tactile-stats+fft", "signal-window", "minirocket")
 
 
 @dataclass(frozen=True)
@@ -36,19 +67,29 @@ class Extractor:
     defaults: dict[str, Any]
     run: Runner
     summary: str
+    finish: Finisher | None = None  # a dataset-level step over every recording's block
 
 
+# tactile-* version 2: a constant channel is kept (skewness, kurtosis 0), samples = 0 native
 EXTRACTORS: dict[str, Extractor] = {
     e.name: e
     for e in (
-        Extractor("tactile-stats", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-stats", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="stats"),
                   "seed 000 Eq. 2: variance, skewness, kurtosis, 5th moment per channel"),
-        Extractor("tactile-fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-fft", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="fft"),
                   "|FFT| bins 1..24 per channel (DC dropped)"),
-        Extractor("tactile-stats+fft", "1", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
+        Extractor("tactile-stats+fft", "2", ("ft", "imu", "joints", "gait"), _MULTICHANNEL,
                   partial(ex.run_tactile, which="stats+fft"), "tactile-stats and tactile-fft"),
+        Extractor("signal-window", "1", ("ft", "imu", "joints", "gait"), _SIGNAL,
+                  ex.run_signal_window,
+                  "any signal: level, spread, shape, Welch band log-PSD, spectral shape, "
+                  "correlations, derived channels"),
+        Extractor("minirocket", "1", ("ft", "imu", "joints", "gait"), _ROCKET,
+                  ex.run_rocket_windows,
+                  "MiniRocket (sktime) over native-rate windows, fitted on the train split",
+                  finish=ex.finish_minirocket),
         Extractor("depth-quadtree", "1", ("depth",), {"level": 3, "filter": True},
                   ex.run_depth_quadtree,
                   "seed 002: Eq. 4 confidence filter, quadtree min/max/mean/std"),
