@@ -24,6 +24,7 @@ from terrainctl.io.dataset import validate
 from terrainctl.io.feature_tables import names_sha256
 from terrainctl.io.model_store import card_path, load_model, save_model
 from terrainctl.io.probs import read_probs
+from terrainctl.models import MODELS, build_pipeline
 
 from .learn_tables import CLASSES, FEATURES, PARAMS, Samples, invoke, make_samples
 from .learn_tables import write_feature_table as write_table
@@ -388,3 +389,32 @@ def test_class_missing_from_test_split_is_absent(trained: Trained, tmp_path: Pat
 def test_evaluate_unknown_split_exits_2(trained: Trained) -> None:
     code, _, message = invoke("evaluate", trained.model, trained.features, "--split", "val")
     assert code == 2 and "splits present: test, train" in message
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_model_trains_saves_and_evaluates(name: str, tmp_path: Path) -> None:
+    # the skops trust list must hold every type `train` can write: evaluate loads the file
+    names = tuple(f"f{i}" for i in range(8)) if name == "hmm-meta" else FEATURES
+    features = write_table(
+        tmp_path / "synthetic.parquet", make_samples(n_groups=3, per_group=8, names=names)
+    )
+    model = tmp_path / f"{name}.skops"
+    code, _, message = invoke(
+        "train", features, "-o", model, "--model", name, "--grid", "none", "--folds", "2"
+    )
+    assert code == 0, message
+    code, stdout, message = invoke("evaluate", model, features, "--json")
+    assert code == 0, message
+    doc = json.loads(stdout)
+    assert doc["classes"] == list(CLASSES) and doc["n_samples"] == 24
+
+
+def test_mlp_is_the_papers_network() -> None:
+    # seed 001: log-sigmoid units, gradient descent with momentum and an adaptive rate
+    for name, hidden in (("mlp-10", 10), ("mlp-15", 15)):
+        clf = build_pipeline(MODELS[name], scaler="minmax", seed=0).named_steps["clf"]
+        assert clf.hidden_layer_sizes == (hidden,)
+        assert (clf.activation, clf.solver, clf.learning_rate) == ("logistic", "sgd", "adaptive")
+        assert clf.momentum == 0.9 and clf.nesterovs_momentum is False
+    modern = build_pipeline(MODELS["mlp-adam"], scaler="minmax", seed=0).named_steps["clf"]
+    assert (modern.activation, modern.solver) == ("relu", "adam")

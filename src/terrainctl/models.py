@@ -52,12 +52,32 @@ def _logistic(seed: int) -> Any:
 
 
 def _mlp(hidden: int) -> Callable[[int], Any]:
+    """Seed 001's ANN: log-sigmoid hidden units, gradient descent with (classical) momentum
+    and an adaptive learning rate (Matlab's traingdx; scikit-learn's ``adaptive`` divides the
+    rate by 5 when two epochs fail to lower the loss, from 0.01)."""
+
     def make(seed: int) -> Any:
         from sklearn.neural_network import MLPClassifier
 
-        return MLPClassifier(hidden_layer_sizes=(hidden,), max_iter=3000, random_state=seed)
+        return MLPClassifier(
+            hidden_layer_sizes=(hidden,),
+            activation="logistic",
+            solver="sgd",
+            momentum=0.9,
+            nesterovs_momentum=False,
+            learning_rate="adaptive",
+            learning_rate_init=0.01,
+            max_iter=3000,
+            random_state=seed,
+        )
 
     return make
+
+
+def _mlp_adam(seed: int) -> Any:
+    from sklearn.neural_network import MLPClassifier
+
+    return MLPClassifier(hidden_layer_sizes=(15,), max_iter=3000, random_state=seed)
 
 
 def _hmm_meta(seed: int) -> Any:
@@ -141,8 +161,9 @@ MODELS: dict[str, ModelSpec] = {
             {"clf__reg_param": [0.0, 1e-3, 1e-2, 1e-1]},
         ),
         ModelSpec("logistic", "logistic regression: the LogDA of seed 001", _logistic),
-        ModelSpec("mlp-10", "neural network, one hidden layer of 10 units (seed 001)", _mlp(10)),
-        ModelSpec("mlp-15", "neural network, one hidden layer of 15 units (seed 001)", _mlp(15)),
+        ModelSpec("mlp-10", "seed 001's ANN: 10 log-sigmoid units, SGD + momentum", _mlp(10)),
+        ModelSpec("mlp-15", "seed 001's ANN: 15 log-sigmoid units, SGD + momentum", _mlp(15)),
+        ModelSpec("mlp-adam", "neural network, 15 ReLU units, Adam (a modern variant)", _mlp_adam),
         ModelSpec(
             "hmm-meta",
             "segment QDAs + one HMM per class over their decisions (seed 001; bounce fft_seg)",
