@@ -179,7 +179,7 @@ def simulate(s: dict[str, Path], *args: str | Path, source: tuple[Any, ...] | No
 #   t=10: a a b → a (wrong)   t=11: a b b → b
 #   t=20: b b a → b (wrong)   t=21: b a a → a
 # so 2 wrong frames of 30: filtered accuracy 28/30, each change caught at its 2nd frame
-# (delay 2 = (3+1)/2), the supervisor's state follows the filtered class: V08 × 11,
+# (delay 1 = (3-1)/2), the supervisor's state follows the filtered class: V08 × 11,
 # V06 × 10, V08 × 9 → 2 gait switches and 2 frames (1.0 s at 2 Hz) in a wrong gait.
 
 
@@ -195,10 +195,10 @@ def test_vote_replay_by_hand(setup: dict[str, Path]) -> None:
     assert s["raw_accuracy"] == 1.0
     assert s["filtered_accuracy"] == pytest.approx(28 / 30)
     assert s["changes"] == [
-        {"at_s": 5.0, "terrain": "b", "delay_frames": 2, "delay_s": 1.0},
-        {"at_s": 10.0, "terrain": "a", "delay_frames": 2, "delay_s": 1.0},
+        {"at_s": 5.0, "terrain": "b", "delay_frames": 1, "delay_s": 0.5},
+        {"at_s": 10.0, "terrain": "a", "delay_frames": 1, "delay_s": 0.5},
     ]
-    assert s["mean_delay_frames"] == 2.0
+    assert s["mean_delay_frames"] == 1.0
     assert s["missed_changes"] == 0
     assert s["raw_switches"] == 2
     assert s["filtered_switches"] == 2
@@ -211,8 +211,8 @@ def test_no_filter_replay(setup: dict[str, Path]) -> None:
     s = simulate(setup, "--filter", "none")["summary"]
     assert s["raw_accuracy"] == 1.0
     assert s["filtered_accuracy"] == 1.0
-    assert s["mean_delay_frames"] == 1.0
-    assert [c["delay_frames"] for c in s["changes"]] == [1, 1]
+    assert s["mean_delay_frames"] == 0.0
+    assert [c["delay_frames"] for c in s["changes"]] == [0, 0]
     assert s["wrong_gait_s"] == 0.0
     assert s["gait_switches"] == 2
 
@@ -221,7 +221,7 @@ def test_consecutive_replay(setup: dict[str, Path]) -> None:
     # 3 in a row: caught at the 3rd frame of each change → 2 wrong frames per change
     s = simulate(setup, "--filter", "consecutive", "--window", "3")["summary"]
     assert s["filtered_accuracy"] == pytest.approx(26 / 30)
-    assert s["mean_delay_frames"] == 3.0
+    assert s["mean_delay_frames"] == 2.0
     assert s["wrong_gait_s"] == pytest.approx(4 / 2)
 
 
@@ -234,7 +234,7 @@ def test_route_rate_overrides_the_option(setup: dict[str, Path], tmp_path: Path)
     s = simulate({**setup, "route": route}, "--filter", "none")["summary"]
     assert s["rate_hz"] == 4.0
     assert s["samples"] == 10 + 4
-    assert s["changes"] == [{"at_s": 2.5, "terrain": "b", "delay_frames": 1, "delay_s": 0.25}]
+    assert s["changes"] == [{"at_s": 2.5, "terrain": "b", "delay_frames": 0, "delay_s": 0.0}]
 
 
 def test_human_readable_output(setup: dict[str, Path]) -> None:
@@ -244,7 +244,7 @@ def test_human_readable_output(setup: dict[str, Path]) -> None:
     )  # fmt: skip
     assert code == 0, message
     assert "0.9333" in stdout  # filtered accuracy 28/30
-    assert "2.0 frames (1.00 s)" in stdout
+    assert "1.0 frames (0.50 s)" in stdout
 
 
 # --- --confusion ------------------------------------------------------------------------
@@ -324,21 +324,22 @@ def test_sweep_windows_and_plot(setup: dict[str, Path], tmp_path: Path) -> None:
     result = simulate(setup, "--sweep-window", "1..7", "--plot", plot)
     sweep = result["sweep"]
     assert [row["window"] for row in sweep] == [1, 3, 5, 7]
-    # window N: each of the 2 changes is caught at frame (N+1)/2, costing (N+1)/2 - 1
+    # window N: each of the 2 changes is caught (N-1)/2 frames late (seed 002 Table 4),
+    # costing that many wrong frames
     for row in sweep:
         n = row["window"]
-        delay = (n + 1) // 2
+        delay = (n - 1) // 2
         assert row["mean_delay_frames"] == delay
         assert row["mean_delay_s"] == delay / 2
-        assert row["filtered_accuracy"] == pytest.approx((30 - 2 * (delay - 1)) / 30)
-        assert row["wrong_gait_fraction"] == pytest.approx(2 * (delay - 1) / 30)
+        assert row["filtered_accuracy"] == pytest.approx((30 - 2 * delay) / 30)
+        assert row["wrong_gait_fraction"] == pytest.approx(2 * delay / 30)
     assert plot.read_bytes()[:8] == PNG
 
 
 def test_sweep_all_sizes_for_consecutive(setup: dict[str, Path]) -> None:
     result = simulate(setup, "--filter", "consecutive", "--sweep-window", "2..4")
     assert [row["window"] for row in result["sweep"]] == [2, 3, 4]
-    assert [row["mean_delay_frames"] for row in result["sweep"]] == [2.0, 3.0, 4.0]
+    assert [row["mean_delay_frames"] for row in result["sweep"]] == [1.0, 2.0, 3.0]
 
 
 # --- --trials: distance walked ----------------------------------------------------------

@@ -43,6 +43,7 @@ def test_route_truth_repeats_each_class() -> None:
 
 @pytest.mark.parametrize("window", [1, 3, 5, 13])
 def test_vote_detects_a_clean_switch_half_a_window_late(window: int) -> None:
+    # seed 002 Table 4: delay (N-1)/2 frames, 0 at N = 1 and 6 (the paper's 180 ms) at 13
     out = vote_filter(CLEAN, window)
     need = (window + 1) // 2
     # the 1s in the window at t >= 20 are t - 19; they reach (N+1)/2 at t = 19 + (N+1)/2
@@ -50,7 +51,9 @@ def test_vote_detects_a_clean_switch_half_a_window_late(window: int) -> None:
     assert out[:20].tolist() == [0] * 20
     assert out[20 + need - 1 :].tolist() == [1] * (20 - need + 1)
     (change,) = detection_delays(CLEAN, out)
-    assert (change.at, change.true, change.delay) == (20, 1, need)
+    assert (change.at, change.true, change.delay) == (20, 1, (window - 1) // 2)
+    assert change.delay == {1: 0, 3: 1, 5: 2, 13: 6}[window]
+    assert change.delay * 30 == {1: 0, 3: 30, 5: 60, 13: 180}[window]  # Table 4's ms row
 
 
 def test_vote_window_one_is_the_raw_stream() -> None:
@@ -89,7 +92,7 @@ def test_consecutive_switches_after_k_in_a_row() -> None:
     # run of 1s is 1 at t=20 ... 4 at t=23
     assert _first(out, 1) == 23
     assert out[:23].tolist() == [0] * 23
-    assert [c.delay for c in detection_delays(CLEAN, out)] == [4]
+    assert [c.delay for c in detection_delays(CLEAN, out)] == [3]
 
 
 def test_consecutive_ignores_a_shorter_run_of_glitches() -> None:
@@ -204,7 +207,7 @@ def test_hmm_filter_removes_isolated_glitches() -> None:
     # forgotten by then); each 1 multiplies the odds by 9 after the 0.99 / 0.01 transition:
     # t=20: (0.0013 * 0.99 + 0.9987 * 0.01) = 0.0113 → odds 0.0114 * 9 → P 0.093
     # t=21: (0.093 * 0.99 + 0.907 * 0.01) = 0.101 → odds 0.1125 * 9 → P 0.503 > 1/2
-    assert change.delay == 2
+    assert change.delay == 1
     assert out[21:].tolist() == [1] * 19
 
 
@@ -254,10 +257,10 @@ def test_confusion_pools_leave_out_empty_rows() -> None:
 
 def test_detection_delays_with_a_missed_change() -> None:
     truth = np.array([0] * 5 + [1] * 5 + [0] * 5, dtype=np.intp)
-    # change to 1 at t=5 caught at t=7 (delay 3, inclusive); change back to 0 at t=10 never
+    # change to 1 at t=5 caught at t=7 (delay 2 frames); change back to 0 at t=10 never
     decided = np.array([0] * 7 + [1] * 8, dtype=np.intp)
     changes = detection_delays(truth, decided)
-    assert [(c.at, c.true, c.delay) for c in changes] == [(5, 1, 3), (10, 0, None)]
+    assert [(c.at, c.true, c.delay) for c in changes] == [(5, 1, 2), (10, 0, None)]
 
 
 def test_detection_delays_of_a_route_without_a_change() -> None:
@@ -267,7 +270,7 @@ def test_detection_delays_of_a_route_without_a_change() -> None:
 
 def test_detection_delays_immediate() -> None:
     truth = np.array([0, 0, 1, 1, 2], dtype=np.intp)
-    assert [c.delay for c in detection_delays(truth, truth)] == [1, 1]
+    assert [c.delay for c in detection_delays(truth, truth)] == [0, 0]
 
 
 def test_switches() -> None:

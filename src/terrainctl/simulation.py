@@ -6,7 +6,9 @@ decision at t uses samples up to t):
 - :func:`vote_filter`, the majority vote of seed 002 §5.5: over the last N raw decisions
   a class holding at least half of the N votes wins, otherwise the previous decision
   stays. N must be odd: with an even N two classes can hold exactly half each. A clean
-  switch is therefore detected (N+1)/2 frames after it happens.
+  switch is detected (N−1)/2 frames after it happens: seed 002 Table 4's convention, in
+  which a decision is available in the frame it is made (0 ms at N = 1, 6 frames at
+  N = 13; the paper's "approximate delay" row counts 30 ms a frame, 180 ms at 13).
 - :func:`consecutive_filter`: switch after k identical raw decisions in a row.
 - :func:`hmm_filter`: forward filtering of a discrete-emission HMM (an hmmlearn
   CategoricalHMM holds the parameters: a sticky transition matrix and the classifier's
@@ -146,20 +148,19 @@ class Change:
 
     at: int
     true: int
-    delay: int | None  # frames from the change to the first correct decision, inclusive
+    delay: int | None  # frames after the change until the first correct decision (0: at once)
 
 
 def detection_delays(truth: IntArray, decided: IntArray) -> list[Change]:
-    """For each change of the true class: frames until ``decided`` shows it (None: never
-    within the segment). A route's first segment is not a change."""
+    """For each change of the true class: frames after it until ``decided`` shows it (0:
+    in the frame of the change; None: never within the segment). A decision is available
+    in the frame it is made (seed 002 Table 4). A route's first segment is not a change."""
     changes = []
     starts = np.flatnonzero(np.diff(truth) != 0) + 1
     ends = [*starts[1:], len(truth)] if starts.size else []
     for start, end in zip(starts, ends, strict=True):
         hits = np.flatnonzero(decided[start:end] == truth[start])
-        changes.append(
-            Change(int(start), int(truth[start]), int(hits[0]) + 1 if hits.size else None)
-        )
+        changes.append(Change(int(start), int(truth[start]), int(hits[0]) if hits.size else None))
     return changes
 
 
