@@ -34,10 +34,14 @@ PAPER_T2 = {
 
 
 def table1(reports: Path) -> None:
+    """The paper's 'precision' is the accuracy of a test set with equal class counts (= macro
+    recall there); its 'recall' differs from it in every row, which macro recall on such a
+    set cannot and macro precision can: pair them so."""
     table = Table(
         title="seed 000 Table 1 analogue: SVM-RBF per modality, test split", title_justify="left"
     )
-    for column in ("features", "samples", "accuracy", "macro P", "macro R", "paper P", "paper R"):
+    columns = ("features", "samples", "accuracy", "paper P", "macro P", "paper R")
+    for column in columns:
         table.add_column(column, justify="left" if column == "features" else "right")
     for name, (paper_p, paper_r) in PAPER_T1.items():
         path = reports / f"{name}.json"
@@ -48,14 +52,14 @@ def table1(reports: Path) -> None:
             name,
             str(r["n_samples"]),
             f"{r['accuracy']:.4f}",
-            f"{r['macro_precision']:.4f}",
-            f"{r['macro_recall']:.4f}",
             f"{paper_p:.4f}",
+            f"{r['macro_precision']:.4f}",
             f"{paper_r:.4f}",
         )
     Console().print(table)
     Console().print(
-        "(the paper's 'precision' is the accuracy of a test set with equal class counts)"
+        "(paper P, its 'precision', is the accuracy of a test set with equal class counts, "
+        "which equals macro recall; paper R, its 'recall', compares with macro precision)"
     )
 
 
