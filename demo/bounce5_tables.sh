@@ -17,7 +17,7 @@ CV=${CV:-stratified}   # the seed's random splits; CV=grouped holds whole runs o
 }
 for space in raw fft_all fft_seg; do
   mkdir -p "$B/$space"
-  printf '[bounce]\nspace = "%s"\nroll = false\n' "$space" > "$B/$space/features.toml"
+  printf '[bounce]\nspace = "%s"\n' "$space" > "$B/$space/features.toml"
   $T features "$B/captures" -o "$B/$space" --extractor bounce --config "$B/$space/features.toml" \
     --jobs 2 >/dev/null
   for model in mlp-10 mlp-15 lda qda logistic svm-poly svm-rbf svm-sigmoid; do

@@ -126,7 +126,13 @@ def test_bounce_cycles_from_a_simulated_run(tmp_path: Path) -> None:
     ingest(tmp_path / "ds", tmp_path / "cap")
     (summary,) = extract_features(tmp_path / "cap", tmp_path / "f", extractors=["bounce"])
     cycles = rec.params["cycles"]
-    assert summary.samples == cycles and summary.features == 15 + 3
+    # the paper's feature space by default: 15 |FFT| bins of the bounce, no gait roll
+    assert summary.samples == cycles and summary.features == 15
     rows = pq.read_table(tmp_path / "f" / "bounce.parquet").to_pylist()
+    assert not any(name.startswith("roll_") for name in rows[0])
+    (with_roll,) = extract_features(
+        tmp_path / "cap", tmp_path / "g", extractors=["bounce"], params={"bounce": {"roll": True}}
+    )
+    assert with_roll.features == 15 + 3
     assert [r["sample_id"][-6:] for r in rows] == [f"c{k:05d}" for k in range(int(cycles))]
     assert all(r["label"] == rec.label for r in rows)

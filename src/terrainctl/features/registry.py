@@ -60,7 +60,7 @@ EXTRACTORS: dict[str, Extractor] = {
         Extractor("vision-hsv", "1", ("rgb",), {"crop": 1.0, "bins": 10}, ex.run_vision_hsv,
                   "seed 000 Eq. 3: HSV means, variances and histograms (circular hue)"),
         Extractor("bounce", "1", ("rgb", "gait"),
-                  {"space": "fft_all", "roll": True, "search_px": 20, "raw_points": 20,
+                  {"space": "fft_all", "roll": False, "search_px": 20, "raw_points": 20,
                    "fft_bins": 15, "segments": 8, "seg_bins": 5, "lowpass_hz": 5.0},
                   ex.run_bounce,
                   "seed 001: gait bounce per cycle from two tracked features"),
