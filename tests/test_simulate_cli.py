@@ -401,6 +401,27 @@ def test_distance_table_by_hand(setup: dict[str, Path], tmp_path: Path) -> None:
         assert row["controller_cm_s"] == pytest.approx(walked / 5)
         assert row["best_cm_s"] == pytest.approx(best / 5)
         assert row["worst_cm_s"] == pytest.approx(worst / 5)
+    # seed 000 Tables 5-6 over the 3 segments, σ with N - 1:
+    # distance best - worst [10, 20, 10]: μ 13.33, σ sqrt(66.67 / 2) = 5.774
+    # distance best - controller [0, 15.5, 1]: μ 5.5, σ sqrt(150.5 / 2) = 8.675
+    # speed = distance / 5 s: best - worst [2, 4, 2], best - controller [0, 3.1, 0.2]
+    summary = result["distance_summary"]
+    assert summary["segments"] == 3
+    expected_stats = {
+        ("distance_cm", "best_minus_worst"): (10.0, 20.0, 40 / 3, (200 / 3 / 2) ** 0.5),
+        ("distance_cm", "best_minus_controller"): (0.0, 15.5, 5.5, (150.5 / 2) ** 0.5),
+        ("speed_cm_s", "best_minus_worst"): (2.0, 4.0, 8 / 3, (200 / 3 / 2) ** 0.5 / 5),
+        ("speed_cm_s", "best_minus_controller"): (0.0, 3.1, 1.1, (150.5 / 2) ** 0.5 / 5),
+    }
+    for (what, key), values in expected_stats.items():
+        got = summary[what][key]
+        assert [got[k] for k in ("min", "max", "mean", "std")] == pytest.approx(values)
+    code, stdout, _ = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", setup["probs"], "--rate", "2", "--window", "3", "--trials", captures,
+    )  # fmt: skip
+    assert code == 0
+    assert "Tables 5-6" in stdout and "5.77" in stdout and "8.67" in stdout
 
 
 def test_trials_at_another_lift_only(setup: dict[str, Path], tmp_path: Path) -> None:

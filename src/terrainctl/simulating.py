@@ -307,6 +307,28 @@ def distance_table(
     return rows
 
 
+def _stats(values: list[float]) -> dict[str, float]:
+    """min, max, mean and σ (sample standard deviation, N − 1; 0 for one value)."""
+    v = np.asarray(values, dtype=np.float64)
+    std = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+    return {"min": float(v.min()), "max": float(v.max()), "mean": float(v.mean()), "std": std}
+
+
+def difference_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Seed 000 Tables 5 (distance, cm) and 6 (speed, cm/s): min, max, μ and σ over the
+    route's segments of best − worst and best − controller."""
+    out: dict[str, Any] = {"segments": len(rows)}
+    for what, unit in (("distance", "cm"), ("speed", "cm_s")):
+        best = np.array([r[f"best_{unit}"] for r in rows])
+        worst = np.array([r[f"worst_{unit}"] for r in rows])
+        controller = np.array([r[f"controller_{unit}"] for r in rows])
+        out[f"{what}_{unit}"] = {
+            "best_minus_worst": _stats((best - worst).tolist()),
+            "best_minus_controller": _stats((best - controller).tolist()),
+        }
+    return out
+
+
 def _speed_or_none(setting: float | str) -> float | None:
     return None if isinstance(setting, str) else float(setting)
 
@@ -380,6 +402,7 @@ def simulate(
         )
     if trials is not None:
         result["distance"] = distance_table(r, route, clf, sup, gait_speeds(trials, doc["lift"]))
+        result["distance_summary"] = difference_summary(result["distance"])
     if timeline is not None:
         write_timeline(r, route, clf, sup, timeline)
         result["timeline"] = str(timeline)

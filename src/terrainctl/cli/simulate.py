@@ -182,8 +182,30 @@ def simulate(
                 f"{row['worst_cm']:.1f} ({row['worst_v_down']:g})",
             )
         out.print(dist)
+        out.print(_differences_table(result["distance_summary"]))
     if output is not None:
         out.print(f"wrote {output}")
+
+
+def _differences_table(summary: dict[str, Any]) -> Table:
+    """Seed 000 Tables 5-6: min, max, μ, σ of best − worst and best − controller."""
+    table = Table(
+        title=f"seed 000 Tables 5-6 analogue: differences over {summary['segments']} segments",
+        title_justify="left",
+    )
+    for column in ("", "min", "max", "μ", "σ"):
+        table.add_column(column, justify="left" if not column else "right")
+    for what, unit, label in (("distance", "cm", "cm"), ("speed", "cm_s", "cm/s")):
+        for key, name in (
+            ("best_minus_worst", "best − worst"),
+            ("best_minus_controller", "best − controller"),
+        ):
+            s = summary[f"{what}_{unit}"][key]
+            table.add_row(
+                f"{what} {name} ({label})",
+                *(f"{s[k]:.2f}" for k in ("min", "max", "mean", "std")),
+            )
+    return table
 
 
 def _locomotion_replay(
