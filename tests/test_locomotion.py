@@ -11,14 +11,16 @@ import pytest
 from terrainctl.des import chart_generator, properties
 from terrainctl.errors import ConfigError
 from terrainctl.locomotion import (
+    OPERATOR_RESUME,
     LocomotionChart,
+    chart_events,
     chart_transitions,
     locomotion_summary,
     next_state,
     row_sum_step,
     run_chart,
 )
-from terrainctl.locomotion_replay import parse_segments
+from terrainctl.locomotion_replay import parse_segments, resume_indices
 
 from .learn_tables import invoke
 
@@ -46,8 +48,13 @@ def test_wheel_leg_changes_pass_through_the_transitional_controllers() -> None:
 
 def test_the_chart_is_a_deterministic_trim_automaton() -> None:
     transitions = chart_transitions(CHART)
-    assert len(transitions) == 7 * 5  # 5 modes + 2 transitional states, 5 class events
-    gen = chart_generator(CHART.states(), list(CHART.modes), transitions, "wheeled")
+    # 5 modes + 2 transitional states on 5 class events, and stop on the operator's event
+    assert len(transitions) == 7 * 5 + 1
+    assert transitions[-1] == ("stop", OPERATOR_RESUME, "wheeled")
+    # in stop every terrain decision keeps stop: only the operator leaves it
+    assert {x2 for x1, e, x2 in transitions if x1 == "stop" and e != OPERATOR_RESUME} == {"stop"}
+    gen = chart_generator(CHART.states(), chart_events(CHART), transitions, "wheeled")
+    assert not gen.Controllable(OPERATOR_RESUME) and not gen.Controllable("level_ground")
     assert properties(gen) == {
         "deterministic": True,
         "accessible": True,
@@ -77,6 +84,39 @@ def test_false_locomotion_and_handovers_counted_by_hand() -> None:
     assert s["false_locomotion_episodes"] == 2
     assert s["manual_handovers"] == 2 and s["handovers_on_nontraversable"] == 1
     assert s["transitions"] == 1
+
+
+def test_stop_is_left_by_the_operator_not_by_the_next_decision() -> None:
+    decisions = ["level_ground", "nontraversable", "level_ground", "level_ground", "uneven"]
+    # without the operator's event the robot stays stopped whatever the recognizer says
+    assert run_chart(CHART, decisions) == ["wheeled", "stop", "stop", "stop", "stop"]
+    # the operator returns control before decision 3: back on wheels, then the decisions
+    assert run_chart(CHART, decisions, resumes={3}) == [
+        "wheeled",
+        "stop",
+        "stop",
+        "wheeled",
+        "wheels_to_legs",
+    ]
+    # the event outside stop does nothing; a resume into a Nontraversable decision stops again
+    assert run_chart(CHART, decisions, resumes={0, 2}) == [
+        "wheeled",
+        "stop",
+        "wheeled",
+        "wheeled",
+        "wheels_to_legs",
+    ]
+    assert run_chart(CHART, ["nontraversable"] * 3, resumes={1, 2}) == ["stop"] * 3
+
+
+def test_operator_events_from_a_script_or_the_simulated_operator() -> None:
+    frame = np.array([10, 11, 12, 14, 15])  # decisions' frame numbers (13 not kept)
+    truth = ["nontraversable"] * 2 + ["level_ground"] * 3
+    # scripted at 0.4 s and 0.45 s at 30 Hz: frames 12 and 13.5 → the decisions of 12 and 14
+    assert resume_indices(frame, truth, 30.0, [0.4, 0.45]) == ({2, 3}, "scripted")
+    assert resume_indices(frame, truth, 30.0, [9.0]) == (set(), "scripted")  # after the end
+    # simulated: every decision off Nontraversable ground
+    assert resume_indices(frame, truth, 30.0, None) == ({2, 3, 4}, "off nontraversable")
 
 
 def test_unknown_class_is_refused() -> None:
@@ -153,6 +193,29 @@ def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
     assert route["filtered_accuracy"] == pytest.approx(72 / 90)
     assert route["false_locomotion_frames"] == 18
     assert (route["step_edges_seen"], route["stair_mode_frames"]) == (9, 10)
+    # the simulated operator hands back in the first frame off Nontraversable ground; the
+    # vote (window 3) still says Nontraversable there once per segment, so the robot stops
+    # again and the operator hands back again: 2 events per hand-over, no new hand-over
+    assert route["operator"] == "off nontraversable" and route["operator_resumes"] == 6
+    # an operator who never returns control: the first hand-over is the last
+    script = tmp_path / "operator.toml"
+    script.write_text("operator = []\n")
+    code, stdout, message = invoke(
+        "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops",
+        "--features", feat / "depth-quadtree.parquet", "--captures", cap, "--window", "3",
+        "--route", script, "--json",
+    )  # fmt: skip
+    assert code == 0, message
+    (stuck,) = json.loads(stdout)["routes"]
+    assert stuck["operator"] == "scripted" and stuck["operator_resumes"] == 0
+    assert stuck["manual_handovers"] == 1
+    assert (route["manual_frames"], stuck["manual_frames"]) == (30, 69)
+    script.write_text('[[segment]]\nterrain = "uneven"\nsamples = 3\n')
+    code, _, message = invoke(
+        "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops",
+        "--features", feat / "depth-quadtree.parquet", "--captures", cap, "--route", script,
+    )  # fmt: skip
+    assert code == 2 and "give only [[operator]] events" in message
     code, _, message = invoke(
         "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops"
     )

@@ -237,6 +237,14 @@ def test_route_rate_overrides_the_option(setup: dict[str, Path], tmp_path: Path)
     assert s["changes"] == [{"at_s": 2.5, "terrain": "b", "delay_frames": 0, "delay_s": 0.0}]
 
 
+def test_operator_events_are_for_a_locomotion_chart(setup: dict[str, Path], tmp_path: Path) -> None:
+    route = write_route(tmp_path / "op.toml", "[[operator]]\nat_s = 2.0\n")
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", route, "--probs", setup["probs"]
+    )
+    assert code == 2 and "[[operator]] events script a locomotion chart" in message
+
+
 def test_human_readable_output(setup: dict[str, Path]) -> None:
     code, stdout, message = invoke(
         "simulate", "--controller", setup["controller"], "--route", setup["route"],

@@ -247,11 +247,11 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
     """
     from terrainctl.des import chart_generator, properties
     from terrainctl.io.controller_store import write_locomotion_json
-    from terrainctl.locomotion import LocomotionChart, chart_transitions
+    from terrainctl.locomotion import LocomotionChart, chart_events, chart_transitions
 
     chart = LocomotionChart()
     transitions = chart_transitions(chart)
-    gen = chart_generator(chart.states(), list(chart.modes), transitions, "wheeled")
+    gen = chart_generator(chart.states(), chart_events(chart), transitions, "wheeled")
     files = ["chart.gen"]
     write_generator(gen, out / "chart.gen")
     notes: list[str] = []
@@ -266,7 +266,7 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
                 transitions,
                 "wheeled",
                 out / "chart.png",
-                "locomotion-mode chart (events: terrain classes)",
+                "locomotion-mode chart (events: terrain classes, operator_resume)",
             )
             files.append("chart.png")
     doc = {

@@ -199,5 +199,6 @@ def synthesise(sup: Supervisor, *, step_event: bool = False) -> Synthesis:
 def chart_generator(
     states: list[str], events: list[str], transitions: list[tuple[str, str, str]], initial: str
 ) -> Any:
-    """A state chart driven by (uncontrollable) terrain-class events, every state marked."""
+    """A state chart driven by uncontrollable events (terrain classes, the operator's),
+    every state marked."""
     return _generator("chart", states, dict.fromkeys(events, False), transitions, initial, states)

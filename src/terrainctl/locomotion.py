@@ -6,6 +6,13 @@ wheels and watches the depth image for the step edge), Nontraversable → ``stop
 control goes to the operator (a manual hand-over). Changing between wheel-based modes and
 the legged mode passes through ``wheels_to_legs`` / ``legs_to_wheels`` for one decision.
 
+``stop`` is left only by the operator (§4.1: "the operator directs the hybrid quadruped away
+from the Nontraversable region and returns the control to the system"; Fig. 13: "the manual
+mode is only disabled by the human operator"): the terrain decisions made meanwhile are
+recorded but keep ``stop``, and the operator's event :data:`OPERATOR_RESUME`, uncontrollable
+like the terrain events, hands the robot back on wheels (``wheeled``, the mode it is driven
+away in); the next decision then selects the mode as usual.
+
 Step detection (§4.3): the mean depth of each row of a band of columns in the lower part of
 the image; a step is seen when two consecutive rows differ by more than ``threshold``
 relative to the nearer row's depth. The band and threshold are empirical, as in the paper
@@ -14,6 +21,7 @@ relative to the nearer row's depth. The band and threshold are empirical, as in 
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,6 +32,9 @@ from terrainctl.errors import ConfigError
 
 WHEELED = frozenset({"wheeled", "stair_ascent", "stair_descent"})
 TRANSITIONS = {("wheeled", "legged"): "wheels_to_legs", ("legged", "wheeled"): "legs_to_wheels"}
+STOP = "stop"
+OPERATOR_RESUME = "operator_resume"  # the operator returns control: stop → RESUME_MODE
+RESUME_MODE = "wheeled"
 
 
 @dataclass
@@ -56,29 +67,47 @@ BRIDGE_TARGET = {bridge: target for (_, target), bridge in TRANSITIONS.items()}
 
 
 def next_state(chart: LocomotionChart, state: str, decision: str) -> str:
-    """One step of the chart: a mode of the other family is reached through its
-    transitional controller; a transitional controller completes into the wanted mode, or
-    turns back through the reverse one when the decision flips back."""
+    """One step of the chart on a terrain decision: ``stop`` stays (manual control until
+    the operator's event); a mode of the other family is reached through its transitional
+    controller; a transitional controller completes into the wanted mode, or turns back
+    through the reverse one when the decision flips back."""
+    if state == STOP:
+        return STOP
     wanted = chart.modes[decision]
     here = BRIDGE_TARGET.get(state, state)
     bridge = TRANSITIONS.get((_family(here), _family(wanted)))
     return bridge if bridge is not None else wanted
 
 
+def chart_events(chart: LocomotionChart) -> list[str]:
+    """The chart's events: the terrain classes, then the operator's (all uncontrollable)."""
+    return [*chart.modes, OPERATOR_RESUME]
+
+
 def chart_transitions(chart: LocomotionChart) -> list[tuple[str, str, str]]:
-    """(state, class event, next state) for every state and class: the chart as a DES."""
-    return [(x, e, next_state(chart, x, e)) for x in chart.states() for e in chart.modes]
+    """(state, event, next state): every state on every class, and ``stop`` on the
+    operator's event: the chart as a DES."""
+    terrain = [(x, e, next_state(chart, x, e)) for x in chart.states() for e in chart.modes]
+    return [*terrain, (STOP, OPERATOR_RESUME, RESUME_MODE)]
 
 
-def run_chart(chart: LocomotionChart, decisions: list[str]) -> list[str]:
-    """The executed state per decision, starting in the first decision's mode."""
+def run_chart(
+    chart: LocomotionChart, decisions: list[str], resumes: Collection[int] = ()
+) -> list[str]:
+    """The executed state per decision, starting in the first decision's mode.
+
+    ``resumes``: the decision indices at which the operator's event comes (before that
+    decision); it acts only in ``stop``.
+    """
     unknown = sorted(set(decisions) - set(chart.modes))
     if unknown:
         msg = f"class(es) {', '.join(unknown)} have no locomotion mode in the chart"
         raise ConfigError(msg)
     states: list[str] = []
-    state = chart.modes[decisions[0]] if decisions else "stop"
-    for decision in decisions:
+    state = chart.modes[decisions[0]] if decisions else STOP
+    for i, decision in enumerate(decisions):
+        if state == STOP and i in resumes:
+            state = RESUME_MODE
         state = next_state(chart, state, decision)
         states.append(state)
     return states
@@ -88,7 +117,8 @@ def locomotion_summary(
     chart: LocomotionChart, truth: list[str], states: list[str], rate_hz: float
 ) -> dict[str, Any]:
     """False locomotion (a mode executed on a terrain that needs another; transitional
-    frames excluded) and manual hand-overs (entries into ``stop``)."""
+    frames excluded), manual hand-overs (entries into ``stop``) and time under manual
+    control; a ``stop`` frame on traversable ground counts as false locomotion."""
     wrong = [
         s != chart.modes[t]
         for s, t in zip(states, truth, strict=True)
@@ -110,6 +140,8 @@ def locomotion_summary(
         "manual_handovers": len(entries),
         "handovers_on_nontraversable": int(justified),
         "transitions": sum(s in TRANSITIONS.values() for s in states),
+        "manual_frames": sum(s == STOP for s in states),
+        "manual_s": float(sum(s == STOP for s in states) / rate_hz),
     }
 
 

@@ -4,6 +4,11 @@ The route is a real recording (``split = route``) whose manifest params list its
 as ``class:first-last`` frame ranges (the hybrid5 preset writes them). Its depth frames are
 classified by the model, filtered, and drive the chart; in the stair modes each frame's
 depth image is checked for a step edge (row-sum differences).
+
+The operator's event (leaving manual / ``stop``) comes from a route file's ``[[operator]]``
+entries (``at_s`` after the recording's frame 0); without a script the simulated operator
+returns control in the first frame the robot is off Nontraversable ground (it drove the
+robot away, §4.1).
 """
 
 from __future__ import annotations
@@ -52,6 +57,32 @@ def _route_rows(captures: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def operator_script(path: Path) -> list[float]:
+    """The ``at_s`` of a route file's ``[[operator]]`` events, sorted (schema ``route``)."""
+    from terrainctl.io.dataset import read_document
+
+    doc = read_document(path, "route", "route TOML file", toml=True)
+    if "segment" in doc:
+        msg = (
+            f"{path}: a locomotion chart replays the recorded route (its segments come from "
+            "the recording); give only [[operator]] events"
+        )
+        raise ConfigError(msg)
+    return sorted(float(e["at_s"]) for e in doc.get("operator", []))
+
+
+def resume_indices(
+    frame: np.ndarray[Any, Any], truth: list[str], rate_hz: float, script: list[float] | None
+) -> tuple[set[int], str]:
+    """Decision indices of the operator's event, and where they came from. ``frame``: the
+    frame number of each decision; ``script``: seconds after frame 0, or None for the
+    simulated operator (every decision off Nontraversable ground: it acts only in stop)."""
+    if script is None:
+        return {i for i, t in enumerate(truth) if t != "nontraversable"}, "off nontraversable"
+    at = np.searchsorted(frame, np.ceil(np.asarray(script) * rate_hz - 1e-9))
+    return {int(i) for i in at if i < len(frame)}, "scripted"
+
+
 def replay_route_recording(
     chart: LocomotionChart,
     model: Path,
@@ -62,8 +93,10 @@ def replay_route_recording(
     window: int = 13,
     rate_hz: float = 30.0,
     stickiness: float = 0.99,
+    operator: list[float] | None = None,
 ) -> dict[str, Any]:
-    """Classify, filter and run the chart over every route recording of ``captures``."""
+    """Classify, filter and run the chart over every route recording of ``captures``;
+    ``operator``: the scripted times (s) of the operator's event (None: simulated)."""
     from terrainctl.evaluation import predict_probs
     from terrainctl.io.capture_reader import read_recording
     from terrainctl.simulating import Classifier, apply_filter, classifier_from_probs
@@ -95,10 +128,12 @@ def replay_route_recording(
         raw = np.argmax(probs.P[mine], axis=1).astype(np.intp)
         clf = Classifier(probs.classes, held_out.pools, held_out.confusion, probs.source)
         filtered = apply_filter(raw, clf, kind, window, stickiness)
-        states = run_chart(chart, [probs.classes[c] for c in filtered])
+        names = [probs.classes[c] for c in truth]
+        resumes, source = resume_indices(frame, names, rate_hz, operator)
+        states = run_chart(chart, [probs.classes[c] for c in filtered], resumes)
         depth = read_recording(captures, row, ("depth",)).frames.get("depth")
         steps = _steps(chart, states, frame, depth)
-        names = [probs.classes[c] for c in truth]
+        resumed = sum(i in resumes and states[i - 1] == "stop" for i in range(1, len(states)))
         delays = [c.delay for c in detection_delays(truth, filtered) if c.delay is not None]
         reports.append(
             {
@@ -109,6 +144,8 @@ def replay_route_recording(
                 "mean_delay_frames": float(np.mean(delays)) if delays else None,
                 "filtered_switches": switches(filtered),
                 **locomotion_summary(chart, names, states, rate_hz),
+                "operator": source,
+                "operator_resumes": int(resumed),
                 **steps,
             }
         )

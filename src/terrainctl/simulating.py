@@ -50,6 +50,12 @@ class Route:
 def load_route(path: Path, rate_hz: float) -> Route:
     """A ``ROUTE.toml`` (schema ``route``); ``rate_hz`` unless the file names its own."""
     doc = read_document(path, "route", "route TOML file", toml=True)
+    if "segment" not in doc or "operator" in doc:
+        msg = (
+            f"{path}: a gait-speed controller walks the route's [[segment]]s and has no "
+            "operator; [[operator]] events script a locomotion chart's replay"
+        )
+        raise ConfigError(msg)
     rate = float(doc.get("rate_hz", rate_hz))
     samples = [
         int(s["samples"]) if "samples" in s else max(1, round(s["duration_s"] * rate))

@@ -39,7 +39,8 @@ def simulate(
         Path, typer.Option("--controller", help="Directory written by synth-controller.")
     ],
     route: Annotated[
-        Path | None, typer.Option("--route", help="ROUTE.toml: terrain segments.")
+        Path | None,
+        typer.Option("--route", help="ROUTE.toml: terrain segments (chart: operator events)."),
     ] = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Model file (with --features).")
@@ -81,7 +82,9 @@ def simulate(
     """Replay a route: classifier stream → temporal filter → supervisor → gait speed.
 
     With a locomotion chart (synth-controller --chart hybrid5) the route is the recorded
-    one in --captures, classified frame by frame by --model on --features.
+    one in --captures, classified frame by frame by --model on --features; stop is left
+    by the operator's event, scripted by a --route file's [[operator]] at_s entries (else
+    the operator returns control once the robot is off Nontraversable ground).
     """
     from terrainctl.errors import ConfigError
     from terrainctl.io.controller_store import read_locomotion
@@ -95,7 +98,7 @@ def simulate(
             )
             raise ConfigError(msg)
         _locomotion_replay(
-            chart, model, features, captures, filter_kind, window, rate, stickiness, as_json
+            chart, model, features, captures, filter_kind, window, rate, stickiness, as_json, route
         )
         return
     if route is None:
@@ -218,8 +221,9 @@ def _locomotion_replay(
     rate: float,
     stickiness: float,
     as_json: bool,
+    route: Path | None,
 ) -> None:
-    from terrainctl.locomotion_replay import replay_route_recording
+    from terrainctl.locomotion_replay import operator_script, replay_route_recording
 
     result = replay_route_recording(
         chart,
@@ -230,6 +234,7 @@ def _locomotion_replay(
         window=window,
         rate_hz=rate,
         stickiness=stickiness,
+        operator=None if route is None else operator_script(route),
     )
     if as_json:
         json_out(result)
@@ -245,6 +250,7 @@ def _locomotion_replay(
         "filtered acc",
         "false locomotion",
         "hand-overs",
+        "manual s (operator)",
         "transitions",
         "step edges / stair frames",
     )
@@ -258,6 +264,7 @@ def _locomotion_replay(
             f"{r['filtered_accuracy']:.3f}",
             f"{r['false_locomotion_frames']} frames / {r['false_locomotion_episodes']}",
             f"{r['manual_handovers']} ({r['handovers_on_nontraversable']} justified)",
+            f"{r['manual_s']:.1f} ({r['operator']})",
             str(r["transitions"]),
             f"{r['step_edges_seen']} / {r['stair_mode_frames']}",
         )
