@@ -584,3 +584,73 @@ def test_trials_lacking_a_speed_the_supervisor_uses(setup: dict[str, Path], tmp_
     code, text = _run(setup, "--probs", setup["probs"], "--window", "3", "--trials", captures)
     assert code == 2
     assert "no trial of 'b' at v_down 0.6" in text
+
+
+# --- recorded stream, in-sample tables --------------------------------------------------
+
+
+def write_run_probs(path: Path, *, split: str = "test") -> Path:
+    """One test run per class, rows written out of time order. Run ra (a) predicts, in
+    time order, a a b b a a a a a a; run rb (b) predicts b throughout."""
+    order = {"ra": "aabbaaaaaa", "rb": "bbbbbbbbbb"}
+    rows = [(rid, t, p) for rid, seq in order.items() for t, p in enumerate(seq)]
+    rows = rows[::-1]  # the table's row order is not the time order
+    n = len(rows)
+    table = ProbTable(
+        P=np.array([[0.9, 0.1] if p == "a" else [0.1, 0.9] for _, _, p in rows]),
+        classes=["a", "b"],
+        keys={
+            "sample_id": np.array([f"{rid}-{t:02d}" for rid, t, _ in rows], dtype=object),
+            "recording_id": np.array([rid for rid, _, _ in rows], dtype=object),
+            "label": np.array([rid[1] for rid, _, _ in rows], dtype=object),
+            "split": np.array([split] * n, dtype=object),
+            "t_start_ns": np.array([t * 10**9 for _, t, _ in rows], dtype=np.int64),
+            "t_end_ns": np.array([t * 10**9 + 1 for _, t, _ in rows], dtype=np.int64),
+        },
+        source="runs",
+    )
+    write_probs(table, path)
+    return path
+
+
+def test_recorded_stream_is_the_default_and_the_sweep_shows_both(
+    setup: dict[str, Path], tmp_path: Path
+) -> None:
+    probs = write_run_probs(tmp_path / "runs.parquet")
+    for seed in range(4):
+        result = simulate(setup, "--window", "3", "--seed", str(seed), source=("--probs", probs))
+        # each 10-frame a segment reads the whole 10-frame run ra (a rotation of it): 8 of
+        # 10 right, whatever the start; b is always right → 26 / 30
+        assert result["stream"] == "recorded" and result["in_sample"] is False
+        assert result["summary"]["raw_accuracy"] == pytest.approx(26 / 30)
+    drawn = simulate(setup, "--stream", "drawn", source=("--probs", probs))
+    assert drawn["stream"] == "drawn"
+    result = simulate(setup, "--sweep-window", "1..3", source=("--probs", probs))
+    for row in result["sweep"]:
+        assert set(row["streams"]) == {"recorded", "drawn"}
+        assert row["filtered_accuracy"] == row["streams"]["recorded"]["filtered_accuracy"]
+    # window 1 of the recorded stream is the raw one; a vote of 3 keeps the block "b b"
+    assert result["sweep"][0]["streams"]["recorded"]["filtered_accuracy"] == pytest.approx(26 / 30)
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", setup["probs"], "--stream", "recorded",
+    )  # fmt: skip
+    assert code == 2 and "--stream drawn" in message
+
+
+def test_a_table_without_a_test_split_is_refused_or_flagged(
+    setup: dict[str, Path], tmp_path: Path
+) -> None:
+    probs = write_run_probs(tmp_path / "train.parquet", split="train")
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", probs,
+    )  # fmt: skip
+    assert code == 2 and "no test split" in message and "--in-sample" in message
+    result = simulate(setup, "--in-sample", source=("--probs", probs))
+    assert result["in_sample"] is True
+    code, stdout, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", probs, "--in-sample",
+    )  # fmt: skip
+    assert code == 0 and "IN-SAMPLE" in stdout and "IN-SAMPLE" in message

@@ -16,6 +16,7 @@ from terrainctl.simulation import (
     emission_from_confusion,
     forward_posteriors,
     hmm_filter,
+    recorded_stream,
     route_truth,
     sticky_hmm,
     switches,
@@ -278,3 +279,31 @@ def test_switches() -> None:
     assert switches(np.array([], dtype=np.intp)) == 0
     assert switches(np.array([3])) == 0
     assert switches(np.array(["V08", "V08", "V06"], dtype=object)) == 1
+
+
+# --- recorded_stream --------------------------------------------------------------------
+
+
+def test_recorded_stream_reads_consecutive_predictions_of_a_run() -> None:
+    tape = [0, 0, 1, 1]
+    windows = {tuple(tape[(s + i) % 4] for i in range(3)) for s in range(4)}
+    truth = route_truth([(0, 3), (1, 2), (0, 3)])
+    runs = {0: [np.array(tape, dtype=np.intp)], 1: [np.array([1, 2], dtype=np.intp)]}
+    for seed in range(6):
+        raw = recorded_stream(truth, runs, seed)
+        assert tuple(raw[:3]) in windows and tuple(raw[5:]) in windows
+        assert tuple(raw[3:5]) in {(1, 2), (2, 1)}
+    assert recorded_stream(truth, runs, 3).tolist() == recorded_stream(truth, runs, 3).tolist()
+
+
+def test_recorded_stream_keeps_the_clustering_of_errors() -> None:
+    # one test run whose 20 errors come in one block: replayed in order they stay one block
+    # (at most 2 switches over 40 frames); drawn i.i.d. from the same 40 they scatter
+    run = np.array([0] * 20 + [1] * 20, dtype=np.intp)
+    truth = route_truth([(0, 40)])
+    recorded = recorded_stream(truth, {0: [run]}, seed=0)
+    drawn = draw_stream(truth, {0: run}, seed=0)
+    assert np.mean(recorded == 0) == 0.5 and switches(recorded) <= 2
+    assert switches(drawn) > 10
+    # a vote of 3 removes scattered errors but not a block of them
+    assert np.mean(vote_filter(recorded, 3) == 0) == 0.5

@@ -1,7 +1,11 @@
 """``terrainctl simulate``: a route replayed through a classifier, a filter and the supervisor.
 
-The classifier stream is drawn from real held-out predictions per terrain (a probability
-table, or a model on feature tables), or from a report's confusion matrix. Each decision
+The classifier stream comes from real held-out predictions per terrain (the test split of
+a probability table, or of a model on feature tables): ``recorded`` (the default when the
+rows carry their recording and time) replays consecutive predictions of one test run in
+their time order, so errors keep their clustering; ``drawn`` draws each decision
+independently (with replacement), as from a report's confusion matrix. A table without a
+test split is refused unless ``in_sample`` is allowed, and the result then says so. Each decision
 is filtered, turned into the supervisor's event, and the supervisor's state gives the gait
 speed. With gait-grid captures (``--trials``) the speed each v_down achieved on each
 terrain turns the timeline into distance walked, against the best and worst fixed gait.
@@ -29,6 +33,7 @@ from terrainctl.simulation import (
     draw_stream,
     emission_from_confusion,
     hmm_filter,
+    recorded_stream,
     route_truth,
     sticky_hmm,
     switches,
@@ -36,6 +41,7 @@ from terrainctl.simulation import (
 )
 
 FILTERS = ("vote", "consecutive", "hmm", "none")
+STREAMS = ("auto", "recorded", "drawn")
 
 
 @dataclass
@@ -66,19 +72,46 @@ def load_route(path: Path, rate_hz: float) -> Route:
 
 @dataclass
 class Classifier:
-    """Class names, pools of real decisions per true class, and their confusion counts."""
+    """Class names, pools of real decisions per true class, their confusion counts, and the
+    held-out runs per class (each one recording's decisions in time order; empty when the
+    rows carry no recording and time)."""
 
     classes: list[str]
     pools: dict[int, np.ndarray[Any, Any]]
     confusion: np.ndarray[Any, Any]
     source: str
+    runs: dict[int, list[np.ndarray[Any, Any]]] = field(default_factory=dict)
+    in_sample: bool = False
 
 
-def classifier_from_probs(probs: Any) -> Classifier:
-    """Pools from a probability table's labelled rows (the test split when it has one)."""
+def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, Any]) -> Any:
+    """Per true class, each recording's predictions ordered by ``t_start_ns``."""
+    recording, start = probs.keys.get("recording_id"), probs.keys.get("t_start_ns")
+    if recording is None or start is None:
+        return {}
+    runs: dict[int, list[np.ndarray[Any, Any]]] = {}
+    for rid in sorted({str(r) for r in recording}):
+        rows = np.flatnonzero(recording == rid)
+        rows = rows[np.lexsort((probs.keys["sample_id"][rows].astype(str), start[rows]))]
+        for c in np.unique(truth[rows]):  # a run has one label; split it if not
+            mine = rows[truth[rows] == c]
+            runs.setdefault(int(c), []).append(predicted[mine])
+    return runs
+
+
+def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
+    """Pools and runs from a probability table's labelled test rows; a table without a
+    test split is refused (its predictions include training rows) unless allowed."""
     from terrainctl.evaluation import select_split
 
-    probs, _ = select_split(probs, "auto")
+    probs, split = select_split(probs, "auto")
+    if split != "test" and not allow_in_sample:
+        msg = (
+            f"{probs.path or probs.source}: no test split, so the stream would replay "
+            "in-sample predictions (training rows included) and look better than it is; "
+            "give held-out predictions, or --in-sample to accept that"
+        )
+        raise DatasetError(msg)
     labels = probs.labels()
     if labels is None:
         msg = f"{probs.path}: the classifier stream is drawn per true terrain: rows need labels"
@@ -94,7 +127,10 @@ def classifier_from_probs(probs: Any) -> Classifier:
     confusion = np.zeros((k, k), dtype=np.int64)
     np.add.at(confusion, (truth, predicted), 1)
     pools = {c: predicted[truth == c] for c in range(k) if (truth == c).any()}
-    return Classifier(list(probs.classes), pools, confusion, probs.source)
+    runs = _runs(probs, truth, predicted)
+    return Classifier(
+        list(probs.classes), pools, confusion, probs.source, runs, in_sample=split != "test"
+    )
 
 
 def classifier_from_report(path: Path) -> Classifier:
@@ -157,6 +193,25 @@ def apply_filter(
     raise ConfigError(msg)
 
 
+def resolve_stream(stream: str, route: Route, clf: Classifier) -> str:
+    """``auto`` → ``recorded`` when every route terrain has held-out runs, else ``drawn``."""
+    if stream not in STREAMS:
+        msg = f"--stream {stream!r}: unknown (use {', '.join(STREAMS)})"
+        raise ConfigError(msg)
+    index = {c: i for i, c in enumerate(clf.classes)}
+    covered = all(index.get(t) in clf.runs for t in route.terrains)
+    if stream == "recorded" and not covered:
+        msg = (
+            "--stream recorded: the classifier's held-out rows carry no recording_id / "
+            "t_start_ns for every route terrain (a report's confusion never does); use "
+            "--stream drawn"
+        )
+        raise ConfigError(msg)
+    if stream == "auto":
+        return "recorded" if covered else "drawn"
+    return stream
+
+
 def replay(
     route: Route,
     clf: Classifier,
@@ -166,12 +221,17 @@ def replay(
     window: int = 13,
     stickiness: float = 0.99,
     seed: int = 0,
+    stream: str = "drawn",
 ) -> Replay:
-    """Draw the stream, filter it, run the supervisor, and summarise."""
+    """Make the stream (``recorded`` or ``drawn``), filter it, run the supervisor, and
+    summarise."""
     _check_names(route, clf, sup)
     index = {c: i for i, c in enumerate(clf.classes)}
     truth = route_truth([(index[t], n) for t, n in zip(route.terrains, route.samples, strict=True)])
-    raw = draw_stream(truth, clf.pools, seed)
+    if stream == "recorded":
+        raw = recorded_stream(truth, clf.runs, seed)
+    else:
+        raw = draw_stream(truth, clf.pools, seed)
     filtered = apply_filter(raw, clf, kind, window, stickiness)
     states = []
     state = sup.initial
@@ -179,7 +239,7 @@ def replay(
         state = sup.step(state, clf.classes[c])
         states.append(state)
     result = Replay(truth, raw, filtered, states)
-    result.summary = summarise(result, route, clf, sup)
+    result.summary = {"stream": stream, **summarise(result, route, clf, sup)}
     return result
 
 
@@ -223,14 +283,19 @@ def sweep(
     kind: str,
     stickiness: float,
     seed: int,
+    streams: tuple[str, ...] = ("drawn",),
 ) -> list[dict[str, Any]]:
-    """Filtered accuracy and mean delay per window size (seed 002 Table 4)."""
+    """Filtered accuracy and mean delay per window size (seed 002 Table 4), for the first
+    of ``streams`` at the top level of each row and for every one under ``streams``."""
     rows = []
     for n in windows:
-        s = replay(route, clf, sup, kind=kind, window=n, stickiness=stickiness, seed=seed).summary
-        rows.append(
-            {
-                "window": n,
+        per_stream = {}
+        for stream in streams:
+            s = replay(
+                route, clf, sup, kind=kind, window=n, stickiness=stickiness, seed=seed,
+                stream=stream,
+            ).summary  # fmt: skip
+            per_stream[stream] = {
                 "filtered_accuracy": s["filtered_accuracy"],
                 "mean_delay_frames": s["mean_delay_frames"],
                 "mean_delay_s": None
@@ -238,7 +303,7 @@ def sweep(
                 else s["mean_delay_frames"] / route.rate_hz,
                 "wrong_gait_fraction": s["wrong_gait_fraction"],
             }
-        )
+        rows.append({"window": n, **per_stream[streams[0]], "streams": per_stream})
     return rows
 
 
@@ -376,6 +441,8 @@ def simulate(
     windows: list[int] | None = None,
     trials: Path | None = None,
     timeline: Path | None = None,
+    stream: str = "auto",
+    allow_in_sample: bool = False,
 ) -> dict[str, Any]:
     """Replay the route; the result document (summary, sweep, distance table)."""
     sources = sum(x is not None for x in (model, probs, confusion))
@@ -391,20 +458,26 @@ def simulate(
         from terrainctl.io.probs import read_probs
 
         table = predict_probs(model, features or []) if model is not None else read_probs(probs)  # type: ignore[arg-type]
-        clf = classifier_from_probs(table)
-    r = replay(route, clf, sup, kind=kind, window=window, stickiness=stickiness, seed=seed)
+        clf = classifier_from_probs(table, allow_in_sample=allow_in_sample)
+    stream = resolve_stream(stream, route, clf)
+    r = replay(
+        route, clf, sup, kind=kind, window=window, stickiness=stickiness, seed=seed, stream=stream
+    )
     result: dict[str, Any] = {
         "route": str(route_path),
         "controller": str(controller),
         "classifier": clf.source,
+        "stream": stream,
+        "in_sample": clf.in_sample,
         "filter": kind,
         "window": window,
         "seed": seed,
         "summary": r.summary,
     }
     if windows:
+        both = (stream, "drawn") if stream == "recorded" else (stream,)
         result["sweep"] = sweep(
-            route, clf, sup, windows, kind=kind, stickiness=stickiness, seed=seed
+            route, clf, sup, windows, kind=kind, stickiness=stickiness, seed=seed, streams=both
         )
     if trials is not None:
         result["distance"] = distance_table(r, route, clf, sup, gait_speeds(trials, doc["lift"]))

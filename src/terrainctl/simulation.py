@@ -46,6 +46,26 @@ def draw_stream(truth: IntArray, pools: dict[int, IntArray], seed: int) -> IntAr
     return raw
 
 
+def recorded_stream(truth: IntArray, runs: dict[int, list[IntArray]], seed: int) -> IntArray:
+    """Per route segment, consecutive real held-out predictions of its true class, in their
+    recorded order: the class's test runs (each one recording's decisions in time order) are
+    laid end to end in a seeded order, and the segment reads ``n`` decisions from a seeded
+    start on, wrapping round. Errors keep their temporal clustering, unlike
+    :func:`draw_stream`."""
+    rng = np.random.default_rng(seed)
+    tapes: dict[int, IntArray] = {}
+    for c, class_runs in sorted(runs.items()):
+        order = rng.permutation(len(class_runs))
+        tapes[c] = np.concatenate([class_runs[i] for i in order]).astype(np.intp)
+    raw = np.empty_like(truth)
+    starts = np.flatnonzero(np.diff(truth, prepend=-1) != 0)
+    for start, end in zip(starts, [*starts[1:], len(truth)], strict=True):
+        tape = tapes[int(truth[start])]
+        first = int(rng.integers(0, len(tape)))
+        raw[start:end] = tape[(first + np.arange(end - start)) % len(tape)]
+    return raw
+
+
 def confusion_pools(confusion: NDArray[np.int64]) -> dict[int, IntArray]:
     """A report's confusion matrix as pools: row c holds each predicted class count times."""
     pools = {}

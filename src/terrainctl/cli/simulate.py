@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
+from terrainctl.cli import app, err, json_out, out
 
 
 def parse_windows(text: str | None, kind: str) -> list[int] | None:
@@ -72,7 +72,21 @@ def simulate(
         Path | None,
         typer.Option("--captures", help="Captures with the route recording (locomotion chart)."),
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed of the drawn stream.")] = 0,
+    stream: Annotated[
+        str,
+        typer.Option(
+            "--stream",
+            help="recorded: consecutive held-out predictions of test runs in time order; "
+            "drawn: each decision drawn independently; auto: recorded when the rows allow.",
+        ),
+    ] = "auto",
+    in_sample: Annotated[
+        bool,
+        typer.Option(
+            "--in-sample", help="Accept a table without a test split (flagged in the result)."
+        ),
+    ] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed of the stream.")] = 0,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Timeline Parquet to write.")
     ] = None,
@@ -123,7 +137,15 @@ def simulate(
         windows=windows,
         trials=trials,
         timeline=output,
+        stream=stream,
+        allow_in_sample=in_sample,
     )
+    if result["in_sample"]:
+        err.print(
+            "warning: IN-SAMPLE replay — the table has no test split, its predictions include "
+            "training rows: every number below is optimistic",
+            highlight=False,
+        )
     if plot is not None and result.get("sweep"):
         from terrainctl.io.plots import sweep_png
 
@@ -134,7 +156,8 @@ def simulate(
     s = result["summary"]
     out.print(
         f"{route} · {s['samples']} decisions at {s['rate_hz']:g} Hz ({s['duration_s']:.1f} s) "
-        f"· {result['classifier']} · {filter_kind} filter, window {window}",
+        f"· {result['classifier']} · {result['stream']} stream · {filter_kind} filter, "
+        f"window {window}" + (" · IN-SAMPLE" if result["in_sample"] else ""),
         highlight=False,
     )
     table = Table(title="replay", title_justify="left", show_header=False)
@@ -158,18 +181,7 @@ def simulate(
     )
     out.print(table)
     if result.get("sweep"):
-        sweep_table = Table(title="window sweep (seed 002 Table 4)", title_justify="left")
-        for column in ("window", "filtered accuracy", "mean delay (frames)", "mean delay (s)"):
-            sweep_table.add_column(column, justify="right")
-        for row in result["sweep"]:
-            d = row["mean_delay_frames"]
-            sweep_table.add_row(
-                str(row["window"]),
-                f"{row['filtered_accuracy']:.4f}",
-                "-" if d is None else f"{d:.1f}",
-                "-" if d is None else f"{row['mean_delay_s']:.2f}",
-            )
-        out.print(sweep_table)
+        out.print(_sweep_table(result["sweep"]))
     if result.get("distance"):
         dist = Table(
             title="distance walked per segment (seed 000 Tables 5-6 analogue)", title_justify="left"
@@ -188,6 +200,28 @@ def simulate(
         out.print(_differences_table(result["distance_summary"]))
     if output is not None:
         out.print(f"wrote {output}")
+
+
+def _sweep_table(rows: list[dict[str, Any]]) -> Table:
+    """Accuracy and delay (frames, s) per window, for each stream of the sweep."""
+    table = Table(title="window sweep (seed 002 Table 4)", title_justify="left")
+    streams = list(rows[0]["streams"])
+    table.add_column("window", justify="right")
+    for stream in streams:
+        for column in ("accuracy", "delay (frames)", "delay (s)"):
+            table.add_column(f"{stream} {column}", justify="right")
+    for row in rows:
+        cells = [str(row["window"])]
+        for stream in streams:
+            s = row["streams"][stream]
+            d = s["mean_delay_frames"]
+            cells += [
+                f"{s['filtered_accuracy']:.4f}",
+                "-" if d is None else f"{d:.1f}",
+                "-" if d is None else f"{s['mean_delay_s']:.2f}",
+            ]
+        table.add_row(*cells)
+    return table
 
 
 def _differences_table(summary: dict[str, Any]) -> Table:

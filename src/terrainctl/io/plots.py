@@ -188,12 +188,19 @@ def sweep_png(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     plt = _pyplot()
     windows = [r["window"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    ax.plot(windows, [r["filtered_accuracy"] for r in rows], marker="o", color="steelblue")
+    other = ax.twinx()
+    streams = list(rows[0].get("streams", {"": None}))
+    for stream, style in zip(streams, ("-", "--"), strict=False):
+        line = [r["streams"][stream] for r in rows] if stream else rows
+        label = stream or None
+        ax.plot(windows, [r["filtered_accuracy"] for r in line], style, marker="o",
+                color="steelblue", label=label)  # fmt: skip
+        delays = [np.nan if r["mean_delay_s"] is None else r["mean_delay_s"] for r in line]
+        other.plot(windows, delays, style, marker="s", color="darkorange")
+    if len(streams) > 1:
+        ax.legend(title="stream", fontsize=8)
     ax.set_xlabel("window (decisions)")
     ax.set_ylabel("filtered accuracy", color="steelblue")
-    other = ax.twinx()
-    delays = [np.nan if r["mean_delay_s"] is None else r["mean_delay_s"] for r in rows]
-    other.plot(windows, delays, marker="s", color="darkorange")
     other.set_ylabel("mean detection delay (s)", color="darkorange")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
