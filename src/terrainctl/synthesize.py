@@ -29,8 +29,13 @@ def synth_dataset(
     scale: str = "small",
     fmt: str = "mcap",
     on_recording: Callable[[SynthRecording, Path], None] | None = None,
+    cycles_per_run: int | None = None,
+    runs: int | None = None,
 ) -> SynthSummary:
-    """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them."""
+    """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them.
+
+    ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
+    and gait, instead of the scale's."""
     if preset not in PRESETS:
         msg = f"--preset {preset!r}: unknown (available: {', '.join(sorted(PRESETS))})"
         raise ConfigError(msg)
@@ -40,10 +45,23 @@ def synth_dataset(
     if fmt not in FORMATS:
         msg = f"--format {fmt!r}: use one of {', '.join(FORMATS)}"
         raise ConfigError(msg)
+    options = {
+        k: v for k, v in (("cycles_per_run", cycles_per_run), ("runs", runs)) if v is not None
+    }
+    if options and preset != "bounce5":
+        flags = ", ".join("--" + k.replace("_", "-") for k in options)
+        msg = f"{flags}: only preset bounce5 records runs of gait cycles (not {preset!r})"
+        raise ConfigError(msg)
+    bad = [f"--{k.replace('_', '-')} {v}" for k, v in options.items() if v < 1]
+    if bad:
+        msg = f"{bad[0]}: must be at least 1"
+        raise ConfigError(msg)
     out.mkdir(parents=True, exist_ok=True)
     summary = SynthSummary(out, preset)
     written: list[tuple[Path, SynthRecording]] = []
-    for rec in load_preset(preset)(seed, scale):
+    generate = load_preset(preset)
+    recordings = generate(seed, scale, **options) if options else generate(seed, scale)
+    for rec in recordings:
         path = write_recording(rec, out, fmt)
         written.append((path, rec))
         summary.files.append(

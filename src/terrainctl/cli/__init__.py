@@ -180,6 +180,16 @@ def synth_dataset(
     fmt: Annotated[
         str, typer.Option("--format", help="mcap (ROS2), db3 (rosbag2 sqlite3) or bag1.")
     ] = "mcap",
+    cycles_per_run: Annotated[
+        int | None,
+        typer.Option(
+            "--cycles-per-run", help="bounce5: gait cycles per run (default: the scale's)."
+        ),
+    ] = None,
+    runs: Annotated[
+        int | None,
+        typer.Option("--runs", help="bounce5: runs per terrain and gait (default: the scale's)."),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -196,6 +206,7 @@ def synth_dataset(
         summary = run_synth(
             out_dir, preset=preset, seed=seed, scale=scale, fmt=fmt,
             on_recording=lambda rec, path: bars.advance(task),
+            cycles_per_run=cycles_per_run, runs=runs,
         )  # fmt: skip
     if as_json:
         doc = {"out": str(out_dir), "preset": preset, "seed": seed, "scale": scale,

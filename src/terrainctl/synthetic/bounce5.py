@@ -350,12 +350,13 @@ def run_scene(seed: int, terrain: str, gait: str, run: int) -> cam.Scene:
 
 
 def run_recording(
-    seed: int, scale: str, terrain_name: str, gait_name: str, run: int
+    seed: int, scale: str, terrain_name: str, gait_name: str, run: int, n_cycles: int | None = None
 ) -> tuple[SynthRecording, Motion]:
-    """One run's recording and its true motion (the truth is for tests and calibration)."""
+    """One run's recording and its true motion (the truth is for tests and calibration);
+    ``n_cycles`` gait cycles (default: the scale's cycles per run)."""
     ti, gi = list(TERRAINS).index(terrain_name), list(GAITS).index(gait_name)
     terrain, gait = TERRAINS[terrain_name], GAITS[gait_name]
-    n_cycles = SCALE_CYCLES[scale][1]
+    n_cycles = SCALE_CYCLES[scale][1] if n_cycles is None else n_cycles
     motion_rng, _, camera_rng, motor_rng = _rngs(seed, terrain_name, gait_name, run)
     motion = simulate_motion(terrain, gait, n_cycles, motion_rng, gi)
     spec = cam.CAMERAS[scale]
@@ -390,10 +391,18 @@ def run_recording(
     return SynthRecording(name, terrain_name, streams, None, name, params), motion
 
 
-def generate(seed: int, scale: str) -> Iterator[SynthRecording]:
-    """Every run of the preset: terrains × gaits × runs (paper: 200 cycles per pair)."""
+def generate(
+    seed: int, scale: str, *, cycles_per_run: int | None = None, runs: int | None = None
+) -> Iterator[SynthRecording]:
+    """Every run of the preset: terrains × gaits × runs (paper: 200 cycles per pair).
+
+    ``cycles_per_run`` / ``runs`` (per terrain and gait) override the scale's, e.g. small
+    images with 9-cycle runs for multi-cycle decisions held out by run.
+    """
     cycles, per_run = SCALE_CYCLES[scale]
+    per_run = per_run if cycles_per_run is None else cycles_per_run
+    n_runs = cycles // SCALE_CYCLES[scale][1] if runs is None else runs
     for terrain in TERRAINS:
         for gait in GAITS:
-            for run in range(cycles // per_run):
-                yield run_recording(seed, scale, terrain, gait, run)[0]
+            for run in range(n_runs):
+                yield run_recording(seed, scale, terrain, gait, run, per_run)[0]
