@@ -216,3 +216,18 @@ def test_small_preset_ingests_with_expected_counts(tmp_path: Path) -> None:
             "rgb": len(s["/camera/image"]), "camera_info": 1, "gait": 4,
             "joints": len(s["/motors"]),
         }  # fmt: skip
+
+
+def test_cycles_per_run_and_runs_override_the_scale(tmp_path: Path) -> None:
+    from terrainctl.errors import ConfigError
+    from terrainctl.synthesize import synth_dataset
+
+    runs = bounce5.generate(0, "small", cycles_per_run=3, runs=2)
+    first = next(runs)
+    events = _streams(first)["/gait/events"]
+    assert first.params["cycles"] == 3.0 and len(events) == 2 * 3  # start + end per cycle
+    assert sum(1 for _ in runs) + 1 == 5 * 2 * 2  # terrains × gaits × runs
+    with pytest.raises(ConfigError, match="only preset bounce5"):
+        synth_dataset(tmp_path, preset="hybrid5", cycles_per_run=4)
+    with pytest.raises(ConfigError, match="--runs 0: must be at least 1"):
+        synth_dataset(tmp_path, preset="bounce5", runs=0)
