@@ -53,8 +53,8 @@ def _logistic(seed: int) -> Any:
 
 def _mlp(hidden: int) -> Callable[[int], Any]:
     """Seed 001's ANN: log-sigmoid hidden units, gradient descent with (classical) momentum
-    and an adaptive learning rate (Matlab's traingdx; scikit-learn's ``adaptive`` divides the
-    rate by 5 when two epochs fail to lower the loss, from 0.01)."""
+    and an adaptive learning rate (Matlab's traingdx, 1000 epochs; scikit-learn's ``adaptive``
+    divides the rate by 5 when two epochs fail to lower the loss, from 0.01)."""
 
     def make(seed: int) -> Any:
         from sklearn.neural_network import MLPClassifier
@@ -67,7 +67,7 @@ def _mlp(hidden: int) -> Callable[[int], Any]:
             nesterovs_momentum=False,
             learning_rate="adaptive",
             learning_rate_init=0.01,
-            max_iter=3000,
+            max_iter=1000,  # traingdx's default epochs
             random_state=seed,
         )
 
