@@ -210,6 +210,14 @@ def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
     assert stuck["operator"] == "scripted" and stuck["operator_resumes"] == 0
     assert stuck["manual_handovers"] == 1
     assert (route["manual_frames"], stuck["manual_frames"]) == (30, 69)
+    code, stdout, message = invoke(
+        "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops",
+        "--features", feat / "depth-quadtree.parquet", "--captures", cap, "--window", "3",
+        "--route", script,
+    )  # fmt: skip
+    assert code == 0, message
+    text = " ".join(stdout.split())
+    assert "operator: scripted" in text
     script.write_text('[[segment]]\nterrain = "uneven"\nsamples = 3\n')
     code, _, message = invoke(
         "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops",

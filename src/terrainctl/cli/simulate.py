@@ -274,7 +274,9 @@ def _locomotion_replay(
         json_out(result)
         return
     table = Table(
-        title=f"locomotion over the recorded route ({kind} filter, window {window})",
+        title=f"locomotion over the recorded route ({kind} filter, window {window}; operator: "
+        + ", ".join(sorted({r["operator"] for r in result["routes"]}))
+        + ")",
         title_justify="left",
     )
     columns = (
@@ -284,7 +286,7 @@ def _locomotion_replay(
         "filtered acc",
         "false locomotion",
         "hand-overs",
-        "manual s (operator)",
+        "manual s",
         "transitions",
         "step edges / stair frames",
     )
@@ -298,7 +300,7 @@ def _locomotion_replay(
             f"{r['filtered_accuracy']:.3f}",
             f"{r['false_locomotion_frames']} frames / {r['false_locomotion_episodes']}",
             f"{r['manual_handovers']} ({r['handovers_on_nontraversable']} justified)",
-            f"{r['manual_s']:.1f} ({r['operator']})",
+            f"{r['manual_s']:.1f}",
             str(r["transitions"]),
             f"{r['step_edges_seen']} / {r['stair_mode_frames']}",
         )
