@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
+from terrainctl.cli import app, err, json_out, out
 
 
 def parse_windows(text: str | None, kind: str) -> list[int] | None:
@@ -40,7 +40,8 @@ def simulate(
         Path, typer.Option("--controller", help="Directory written by synth-controller.")
     ],
     route: Annotated[
-        Path | None, typer.Option("--route", help="ROUTE.toml: terrain segments.")
+        Path | None,
+        typer.Option("--route", help="ROUTE.toml: terrain segments (chart: operator events)."),
     ] = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Model file (with --features).")
@@ -72,7 +73,21 @@ def simulate(
         Path | None,
         typer.Option("--captures", help="Captures with the route recording (locomotion chart)."),
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed of the drawn stream.")] = 0,
+    stream: Annotated[
+        str,
+        typer.Option(
+            "--stream",
+            help="recorded: consecutive held-out predictions of test runs in time order; "
+            "drawn: each decision drawn independently; auto: recorded when the rows allow.",
+        ),
+    ] = "auto",
+    in_sample: Annotated[
+        bool,
+        typer.Option(
+            "--in-sample", help="Accept a table without a test split (flagged in the result)."
+        ),
+    ] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed of the stream.")] = 0,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Timeline Parquet to write.")
     ] = None,
@@ -82,7 +97,9 @@ def simulate(
     """Replay a route: classifier stream → temporal filter → supervisor → gait speed.
 
     With a locomotion chart (synth-controller --chart hybrid5) the route is the recorded
-    one in --captures, classified frame by frame by --model on --features.
+    one in --captures, classified frame by frame by --model on --features; stop is left
+    by the operator's event, scripted by a --route file's [[operator]] at_s entries (else
+    the operator returns control once the robot is off Nontraversable ground).
     """
     from terrainctl.errors import ConfigError
     from terrainctl.io.controller_store import read_locomotion
@@ -96,7 +113,7 @@ def simulate(
             )
             raise ConfigError(msg)
         _locomotion_replay(
-            chart, model, features, captures, filter_kind, window, rate, stickiness, as_json
+            chart, model, features, captures, filter_kind, window, rate, stickiness, as_json, route
         )
         return
     if route is None:
@@ -121,7 +138,15 @@ def simulate(
         windows=windows,
         trials=trials,
         timeline=output,
+        stream=stream,
+        allow_in_sample=in_sample,
     )
+    if result["in_sample"]:
+        err.print(
+            "warning: IN-SAMPLE replay — the table has no test split, its predictions include "
+            "training rows: every number below is optimistic",
+            highlight=False,
+        )
     if plot is not None and result.get("sweep"):
         from terrainctl.io.plots import sweep_png
 
@@ -132,7 +157,8 @@ def simulate(
     s = result["summary"]
     out.print(
         f"{route} · {s['samples']} decisions at {s['rate_hz']:g} Hz ({s['duration_s']:.1f} s) "
-        f"· {result['classifier']} · {filter_kind} filter, window {window}",
+        f"· {result['classifier']} · {result['stream']} stream · {filter_kind} filter, "
+        f"window {window}" + (" · IN-SAMPLE" if result["in_sample"] else ""),
         highlight=False,
     )
     table = Table(title="replay", title_justify="left", show_header=False)
@@ -156,18 +182,7 @@ def simulate(
     )
     out.print(table)
     if result.get("sweep"):
-        sweep_table = Table(title="window sweep (seed 002 Table 4)", title_justify="left")
-        for column in ("window", "filtered accuracy", "mean delay (frames)", "mean delay (s)"):
-            sweep_table.add_column(column, justify="right")
-        for row in result["sweep"]:
-            d = row["mean_delay_frames"]
-            sweep_table.add_row(
-                str(row["window"]),
-                f"{row['filtered_accuracy']:.4f}",
-                "-" if d is None else f"{d:.1f}",
-                "-" if d is None else f"{row['mean_delay_s']:.2f}",
-            )
-        out.print(sweep_table)
+        out.print(_sweep_table(result["sweep"]))
     if result.get("distance"):
         dist = Table(
             title="distance walked per segment (seed 000 Tables 5-6 analogue)", title_justify="left"
@@ -183,8 +198,52 @@ def simulate(
                 f"{row['worst_cm']:.1f} ({row['worst_v_down']:g})",
             )
         out.print(dist)
+        out.print(_differences_table(result["distance_summary"]))
     if output is not None:
         out.print(escape(f"wrote {output}"))
+
+
+def _sweep_table(rows: list[dict[str, Any]]) -> Table:
+    """Accuracy and delay (frames, s) per window, for each stream of the sweep."""
+    table = Table(title="window sweep (seed 002 Table 4)", title_justify="left")
+    streams = list(rows[0]["streams"])
+    table.add_column("window", justify="right")
+    for stream in streams:
+        for column in ("accuracy", "delay (frames)", "delay (s)"):
+            table.add_column(f"{stream} {column}", justify="right")
+    for row in rows:
+        cells = [str(row["window"])]
+        for stream in streams:
+            s = row["streams"][stream]
+            d = s["mean_delay_frames"]
+            cells += [
+                f"{s['filtered_accuracy']:.4f}",
+                "-" if d is None else f"{d:.1f}",
+                "-" if d is None else f"{s['mean_delay_s']:.2f}",
+            ]
+        table.add_row(*cells)
+    return table
+
+
+def _differences_table(summary: dict[str, Any]) -> Table:
+    """Seed 000 Tables 5-6: min, max, μ, σ of best − worst and best − controller."""
+    table = Table(
+        title=f"seed 000 Tables 5-6 analogue: differences over {summary['segments']} segments",
+        title_justify="left",
+    )
+    for column in ("", "min", "max", "μ", "σ"):
+        table.add_column(column, justify="left" if not column else "right")
+    for what, unit, label in (("distance", "cm", "cm"), ("speed", "cm_s", "cm/s")):
+        for key, name in (
+            ("best_minus_worst", "best − worst"),
+            ("best_minus_controller", "best − controller"),
+        ):
+            s = summary[f"{what}_{unit}"][key]
+            table.add_row(
+                f"{what} {name} ({label})",
+                *(f"{s[k]:.2f}" for k in ("min", "max", "mean", "std")),
+            )
+    return table
 
 
 def _locomotion_replay(
@@ -197,8 +256,9 @@ def _locomotion_replay(
     rate: float,
     stickiness: float,
     as_json: bool,
+    route: Path | None,
 ) -> None:
-    from terrainctl.locomotion_replay import replay_route_recording
+    from terrainctl.locomotion_replay import operator_script, replay_route_recording
 
     result = replay_route_recording(
         chart,
@@ -209,12 +269,15 @@ def _locomotion_replay(
         window=window,
         rate_hz=rate,
         stickiness=stickiness,
+        operator=None if route is None else operator_script(route),
     )
     if as_json:
         json_out(result)
         return
     table = Table(
-        title=f"locomotion over the recorded route ({kind} filter, window {window})",
+        title=f"locomotion over the recorded route ({kind} filter, window {window}; operator: "
+        + ", ".join(sorted({r["operator"] for r in result["routes"]}))
+        + ")",
         title_justify="left",
     )
     columns = (
@@ -224,6 +287,7 @@ def _locomotion_replay(
         "filtered acc",
         "false locomotion",
         "hand-overs",
+        "manual s",
         "transitions",
         "step edges / stair frames",
     )
@@ -237,6 +301,7 @@ def _locomotion_replay(
             f"{r['filtered_accuracy']:.3f}",
             f"{r['false_locomotion_frames']} frames / {r['false_locomotion_episodes']}",
             f"{r['manual_handovers']} ({r['handovers_on_nontraversable']} justified)",
+            f"{r['manual_s']:.1f}",
             str(r["transitions"]),
             f"{r['step_edges_seen']} / {r['stair_mode_frames']}",
         )
