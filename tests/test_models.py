@@ -99,7 +99,7 @@ def test_svm_grid_chooses_the_best_candidate() -> None:
         MODELS["svm-rbf"], s.X, y, s.groups, folds=3, seed=0, grid=grid,
         on_candidate=lambda i, n: seen.append((i, n)),
     )  # fmt: skip
-    assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    assert seen[-1] == (4, 4)  # progress: points scored of the grid's 4
     points = [(c.params["clf__C"], c.params["clf__gamma"]) for c in fit.candidates]
     assert sorted(points) == [(0.03125, 0.5), (0.03125, 4.0), (8.0, 0.5), (8.0, 4.0)]
     means = [c.mean for c in fit.candidates]
@@ -165,5 +165,21 @@ def test_a_model_that_cannot_fit_anywhere_names_the_reason() -> None:
     x = rng.normal(size=(12, 18))
     y = np.repeat(np.array(["a", "b", "c"]), 4)
     groups = np.array([f"{c}{i % 2}" for c, i in zip(y, range(12), strict=True)])
+    # the svd solver cannot regularise a class with fewer samples than features
+    grid = {"solver": ["svd"], "shrinkage": [None]}
     with pytest.raises(ConfigError, match=r"--model qda cannot be fit .*not full rank"):
-        fit_model(MODELS["qda"], x, y, groups, protocol="stratified", folds=2)
+        fit_model(MODELS["qda"], x, y, groups, protocol="stratified", folds=2, grid=grid)
+
+
+def test_qda_default_fits_a_168_feature_table() -> None:
+    # 3 classes x 8 runs x 5 windows (40 per class < 168 features), 20 constant columns,
+    # classes 4 apart on the first 10 features: the default (shrinkage) grid fits and separates
+    rng = np.random.default_rng(0)
+    y = np.repeat(np.array(["a", "b", "c"]), 40)
+    x = rng.normal(size=(120, 168))
+    x[:, :10] += 4.0 * np.repeat(np.arange(3), 40)[:, None]
+    x[:, 148:] = 1.0
+    groups = np.array([f"{c}{i // 5}" for c, i in zip(y, list(range(40)) * 3, strict=True)])
+    fit = fit_model(MODELS["qda"], x, y, groups, folds=4, seed=0)
+    assert len(fit.candidates) == 4  # every shrinkage of the grid fits
+    assert fit.cv["mean"] == 1.0

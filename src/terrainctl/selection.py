@@ -11,7 +11,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -44,8 +44,8 @@ def cv_splits(
         if per_class[fewest] < 2:
             msg = (
                 f"grouped cross-validation needs two or more groups (runs/recordings) of "
-                f"every class; {fewest!r} has {per_class[fewest]} — record more runs, or use "
-                "--cv split / --cv stratified"
+                f"every class; {fewest!r} has {per_class[fewest]} — record more runs, leave such "
+                "classes out with --drop-small-classes, or use --cv split / --cv stratified"
             )
             raise ConfigError(msg)
         smallest = int(min(np.unique(y, return_counts=True)[1]))
@@ -91,6 +91,7 @@ class FitResult:
     audit: dict[str, Any] | None
     probability: dict[str, Any]
     fit_time_s: float
+    search: dict[str, Any] = field(default_factory=dict)
 
 
 @contextmanager
@@ -117,9 +118,9 @@ def _fold_scores(
 
 
 def _calibrated(
-    pipeline: Any, y: NDArray[Any], groups: NDArray[Any], seed: int
+    pipeline: Any, y: NDArray[Any], groups: NDArray[Any], seed: int, jobs: int = 1
 ) -> tuple[Any, dict[str, Any]]:
-    """Wrap the pipeline's SVM in CalibratedClassifierCV with grouped inner folds."""
+    """Wrap the pipeline's SVM (or ridge) in CalibratedClassifierCV with grouped inner folds."""
     from sklearn.calibration import CalibratedClassifierCV
 
     per_class = min(groups_per_class(y, groups).values())
@@ -129,9 +130,180 @@ def _calibrated(
     clf = pipeline.named_steps["clf"]
     pipeline.steps[-1] = (
         "clf",
-        CalibratedClassifierCV(clf, method="sigmoid", cv=splits, ensemble=False),
+        CalibratedClassifierCV(clf, method="sigmoid", cv=splits, ensemble=False, n_jobs=jobs),
     )
     return pipeline, {"method": "sigmoid", "folds": protocol, "n_folds": len(splits)}
+
+
+SEARCHES = ("fast", "full")
+# grids this small are searched in full even with search="fast"
+_SMALL_GRID = 12
+_REFINE_TOP = 2
+
+
+def _grid_axes(space: dict[str, list[Any]]) -> tuple[list[str], list[list[Any]]]:
+    """Keys and value lists in ParameterGrid's order (sorted keys, last key fastest)."""
+    keys = sorted(space)
+    return keys, [list(space[k]) for k in keys]
+
+
+def _coarse(sizes: list[int]) -> list[tuple[int, ...]]:
+    """Every other value of each axis (axes of 1-2 values whole), in grid order."""
+    import itertools
+
+    axes = [list(range(0, n, 2)) if n > 2 else list(range(n)) for n in sizes]
+    return list(itertools.product(*axes))
+
+
+def _neighbours(point: tuple[int, ...], sizes: list[int]) -> list[tuple[int, ...]]:
+    """Grid indices within one step of ``point`` on every axis (itself excluded)."""
+    import itertools
+
+    ranges = [range(max(0, i - 1), min(n, i + 2)) for i, n in zip(point, sizes, strict=True)]
+    return [p for p in itertools.product(*ranges) if p != point]
+
+
+@dataclass
+class Selection:
+    """The cross-validated choice of one model: candidates, the chosen one, the folds."""
+
+    spec: ModelSpec
+    candidates: list[Candidate]
+    chosen: Candidate
+    cv: dict[str, Any]
+    splits: Splits
+    search: dict[str, Any]
+
+
+def _score_points(
+    base: Any,
+    points: list[dict[str, Any]],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    splits: Splits,
+    jobs: int,
+    failures: list[str],
+) -> list[list[float] | None]:
+    """Fold scores of each point (None: this point cannot be fit; the reason is appended)."""
+    from sklearn.base import clone
+
+    from terrainctl import kernel_cv
+
+    if kernel_cv.applies(base, points, len(y)):
+        with _quiet_fit():
+            return list(kernel_cv.fold_scores(base, points, features, y, splits, jobs))
+    scored: list[list[float] | None] = []
+    for params in points:
+        try:
+            scored.append(_fold_scores(clone(base).set_params(**params), features, y, splits, jobs))
+        except (ValueError, NotImplementedError, np.linalg.LinAlgError) as err:
+            # e.g. a QDA without shrinkage on a class with fewer samples than features
+            failures.append(f"{type(err).__name__}: {str(err).splitlines()[0]}")
+            scored.append(None)
+    return scored
+
+
+def select(
+    spec: ModelSpec,
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    *,
+    scaler: str = "minmax",
+    protocol: str = "grouped",
+    folds: int = 5,
+    seed: int = 0,
+    grid: dict[str, list[Any]] | None = None,
+    search: str = "fast",
+    jobs: int = 1,
+    on_candidate: Callable[[int, int], None] | None = None,
+) -> Selection:
+    """Cross-validate the grid (``fast``: coarse-to-fine, ``full``: every point); no final fit.
+
+    ``fast`` scores every other value of each axis, then every neighbour of the best
+    ``_REFINE_TOP`` points on the full grid, and chooses among all points scored; grids of
+    up to ``_SMALL_GRID`` points are scored in full. Ties go to the first point in grid order.
+    """
+    import itertools
+
+    if search not in SEARCHES:
+        msg = f"--search {search!r}: unknown (use {' or '.join(SEARCHES)})"
+        raise ConfigError(msg)
+    base = build_pipeline(spec, scaler=scaler, seed=seed)
+    space = resolve_grid(base, spec.grid if grid is None else grid)
+    splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
+    keys, values = _grid_axes(space)
+    sizes = [len(v) for v in values]
+    everything = list(itertools.product(*[range(n) for n in sizes]))
+    order = {p: i for i, p in enumerate(everything)}
+    fast = search == "fast" and len(everything) > _SMALL_GRID
+    rounds = [_coarse(sizes)] if fast else [everything]
+    scored: dict[tuple[int, ...], list[float] | None] = {}
+    failures: list[str] = []
+
+    def run(batch: list[tuple[int, ...]]) -> None:
+        points = [{k: values[a][i] for a, (k, i) in enumerate(zip(keys, p, strict=True))}
+                  for p in batch]  # fmt: skip
+        for p, scores in zip(batch, _score_points(base, points, features, y, splits, jobs,
+                                                  failures), strict=True):  # fmt: skip
+            scored[p] = scores
+        if on_candidate is not None:
+            on_candidate(len(scored), len(scored) if fast else len(everything))
+
+    run(rounds[0])
+    if fast:
+        ranked = sorted(
+            (p for p, s in scored.items() if s is not None),
+            key=lambda p: (-float(np.mean(scored[p])), order[p]),  # type: ignore[arg-type]
+        )
+        extra = {n for p in ranked[:_REFINE_TOP] for n in _neighbours(p, sizes)} - set(scored)
+        if extra:
+            run(sorted(extra, key=order.__getitem__))
+    candidates = []
+    for p in sorted(scored, key=order.__getitem__):
+        scores = scored[p]
+        if scores is not None:
+            params = {k: values[a][i] for a, (k, i) in enumerate(zip(keys, p, strict=True))}
+            candidates.append(Candidate(params, scores))
+    if not candidates:
+        msg = (
+            f"--model {spec.name} cannot be fit on these features at any grid point "
+            f"({failures[-1] if failures else 'no grid point'}); try another --model or --grid"
+        )
+        raise ConfigError(msg)
+    # the first of the best in grid order, as GridSearchCV picks
+    best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
+    chosen = candidates[best]
+    cv = {
+        "protocol": protocol,
+        "n_folds": len(splits),
+        "scoring": "accuracy",
+        "mean": chosen.mean,
+        "std": chosen.std,
+        "per_fold": chosen.scores,
+        "n_groups": len(set(groups.tolist())),
+    }
+    info = {"search": "fast" if fast else "full", "n_points": len(everything)}
+    return Selection(spec, candidates, chosen, cv, splits, info)
+
+
+def final_pipeline(
+    spec: ModelSpec,
+    params: dict[str, Any],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    *,
+    scaler: str,
+    seed: int,
+    jobs: int = 1,
+) -> tuple[Any, dict[str, Any]]:
+    """The unfitted pipeline the model file holds: chosen params, calibrated where needed."""
+    from sklearn.base import clone
+
+    final = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
+    if spec.calibrate:
+        return _calibrated(final, y, groups, seed, jobs)
+    return final, {"method": "native"}
 
 
 def fit_model(
@@ -148,15 +320,17 @@ def fit_model(
     audit: bool = False,
     jobs: int = 1,
     on_candidate: Callable[[int, int], None] | None = None,
+    search: str = "fast",
+    selection: Selection | None = None,
 ) -> FitResult:
     """Select hyper-parameters by cross-validation, then fit on all of ``features``.
 
     features: (n, d); y: (n,) class names; groups: (n,) group ids for grouped folds.
-    ``grid`` overrides the spec's default grid (an empty dict: no search).
+    ``grid`` overrides the spec's default grid (an empty dict: no search); ``search`` is
+    ``fast`` (coarse-to-fine) or ``full``; a given ``selection`` (``select``'s) is reused.
     The reported CV score is the chosen candidate's mean fold accuracy.
     """
     from sklearn.base import clone
-    from sklearn.model_selection import ParameterGrid
 
     classes = sorted(set(y.tolist()))
     if len(classes) < 2:
@@ -164,73 +338,81 @@ def fit_model(
         msg = f"only one class ({only}) in the training samples; a classifier needs two or more"
         raise ConfigError(msg)
     start = time.perf_counter()
-    base = build_pipeline(spec, scaler=scaler, seed=seed)
-    space = resolve_grid(base, spec.grid if grid is None else grid)
-    splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
-    points = list(ParameterGrid(space)) if space else [{}]
-    candidates = []
-    failure = ""
-    for i, params in enumerate(points):
-        try:
-            scores = _fold_scores(clone(base).set_params(**params), features, y, splits, jobs)
-        except (ValueError, np.linalg.LinAlgError) as err:
-            # e.g. QDA on a class with fewer samples than features: this point is unusable
-            failure = f"{type(err).__name__}: {str(err).splitlines()[0]}"
-        else:
-            candidates.append(Candidate(dict(params), scores))
-        if on_candidate is not None:
-            on_candidate(i + 1, len(points))
-    if not candidates:
-        msg = (
-            f"--model {spec.name} cannot be fit on these features at any grid point "
-            f"({failure}); try another --model or --grid (e.g. qda: --grid solver=eigen "
-            "--grid shrinkage=auto)"
-        )
-        raise ConfigError(msg)
-    # the first of the best, as GridSearchCV picks
-    best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
-    chosen = candidates[best]
-    cv = {
-        "protocol": protocol,
-        "n_folds": len(splits),
-        "scoring": "accuracy",
-        "mean": chosen.mean,
-        "std": chosen.std,
-        "per_fold": chosen.scores,
-        "n_groups": len(set(groups.tolist())),
-    }
+    if selection is None:
+        selection = select(
+            spec, features, y, groups, scaler=scaler, protocol=protocol, folds=folds, seed=seed,
+            grid=grid, search=search, jobs=jobs, on_candidate=on_candidate,
+        )  # fmt: skip
+    chosen = selection.chosen
     report_audit = None
     if audit:
         other = "stratified" if protocol == "grouped" else "grouped"
-        other_scores = _fold_scores(
-            clone(base).set_params(**chosen.params),
-            features,
-            y,
-            cv_splits(other, y, groups, folds=folds, seed=seed),
-            jobs,
-        )
+        base = build_pipeline(spec, scaler=scaler, seed=seed)
+        other_scores = _score_points(
+            clone(base), [dict(chosen.params)], features, y,
+            cv_splits(other, y, groups, folds=folds, seed=seed), jobs, [],
+        )[0]  # fmt: skip
+        if other_scores is None:
+            msg = f"--leakage-audit: {spec.name} cannot be fit on the {other} folds"
+            raise ConfigError(msg)
         by_protocol = {protocol: chosen.mean, other: float(np.mean(other_scores))}
         report_audit = {
             "grouped": by_protocol["grouped"],
             "stratified": by_protocol["stratified"],
             "optimism": by_protocol["stratified"] - by_protocol["grouped"],
         }
-    final = clone(base).set_params(**chosen.params)
-    probability: dict[str, Any] = {"method": "native"}
-    if spec.calibrate:
-        final, probability = _calibrated(final, y, groups, seed)
+    final, probability = final_pipeline(
+        spec, chosen.params, y, groups, scaler=scaler, seed=seed, jobs=jobs
+    )
     with _quiet_fit():
         final.fit(features, y)
     return FitResult(
         final,
         classes,
         dict(chosen.params),
-        candidates,
-        cv,
+        selection.candidates,
+        selection.cv,
         report_audit,
         probability,
         time.perf_counter() - start,
+        selection.search,
     )
+
+
+def out_of_fold(
+    spec: ModelSpec,
+    params: dict[str, Any],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    groups: NDArray[Any],
+    splits: Splits,
+    *,
+    scaler: str,
+    seed: int,
+    jobs: int = 1,
+) -> tuple[NDArray[np.float64], list[str]]:
+    """(n, k) probabilities of each row from the final pipeline fit without its fold.
+
+    Each row is predicted by a model fit (and, for SVMs / ridge, calibrated) on the other
+    folds only, so with grouped ``splits`` no row's model saw its group. Classes absent
+    from a training part get probability 0 there. Returns the probabilities and classes.
+    """
+    classes = sorted(set(y.tolist()))
+    proba = np.zeros((len(y), len(classes)))
+    covered = np.zeros(len(y), dtype=bool)
+    for train, test in splits:
+        model, _ = final_pipeline(
+            spec, params, y[train], groups[train], scaler=scaler, seed=seed, jobs=jobs
+        )
+        with _quiet_fit():
+            model.fit(features[train], y[train])
+        columns = np.array([classes.index(str(c)) for c in model.classes_], dtype=np.intp)
+        proba[np.ix_(test, columns)] = model.predict_proba(features[test])
+        covered[test] = True
+    if not covered.all():
+        msg = "out-of-fold probabilities: the folds do not cover every row"
+        raise ConfigError(msg)
+    return proba, classes
 
 
 def repeated_splits(

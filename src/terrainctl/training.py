@@ -9,6 +9,7 @@ sample; its cross-validation runs over the same samples (grouped by default).
 from __future__ import annotations
 
 import platform
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ import numpy as np
 from terrainctl import __version__
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.feature_tables import (
+    KEY_COLUMNS,
     FeatureTable,
     find_nan,
     join_tables,
@@ -28,9 +30,17 @@ from terrainctl.io.feature_tables import (
     read_feature_table,
 )
 from terrainctl.io.model_store import save_model
+from terrainctl.io.probs import ProbTable, write_probs
 from terrainctl.metrics import score
-from terrainctl.models import model_spec
-from terrainctl.selection import fit_model, groups_per_class, repeated_splits
+from terrainctl.models import AUTO_PORTFOLIO, ModelSpec, model_spec
+from terrainctl.selection import (
+    Selection,
+    fit_model,
+    groups_per_class,
+    out_of_fold,
+    repeated_splits,
+    select,
+)
 
 
 @dataclass
@@ -133,6 +143,104 @@ def _fit_rows(table: FeatureTable, cv: str) -> tuple[np.ndarray[Any, Any], str]:
     return np.ones(len(table), dtype=bool), "all"
 
 
+def drop_small_classes(table: FeatureTable, rows: np.ndarray[Any, Any]) -> dict[str, int]:
+    """``{class: rows of the table}`` of the classes with fewer than two groups among ``rows``
+    (the fit rows): grouped cross-validation cannot score them."""
+    y = table.labels().astype(str)
+    per_class = groups_per_class(y[rows], _groups(table.take(rows)))
+    return {c: int((y == c).sum()) for c, n in sorted(per_class.items()) if n < 2}
+
+
+def _groups(table: FeatureTable) -> np.ndarray[Any, Any]:
+    return np.array(
+        [
+            g if g is not None else r
+            for g, r in zip(table.keys["group"], table.keys["recording_id"], strict=True)
+        ],
+        dtype=object,
+    )
+
+
+def _auto(
+    features: np.ndarray[Any, Any],
+    y: np.ndarray[Any, Any],
+    groups: np.ndarray[Any, Any],
+    *,
+    on_model: Callable[[str], None] | None,
+    **options: Any,
+) -> tuple[Selection, dict[str, Any]]:
+    """Cross-validate every model of AUTO_PORTFOLIO on the same folds; the best and a report.
+
+    Each model searches its default grid; the highest mean fold accuracy wins (ties: the
+    earlier model of the portfolio). A model that cannot be fit is reported, not chosen.
+    """
+    best: Selection | None = None
+    rows: list[dict[str, Any]] = []
+    for name in AUTO_PORTFOLIO:
+        if on_model is not None:
+            on_model(name)
+        start = time.perf_counter()
+        try:
+            chosen = select(model_spec(name), features, y, groups, **options)
+        except ConfigError as err:
+            rows.append({"model": name, "error": str(err)})
+            continue
+        rows.append(
+            {
+                "model": name,
+                "mean": chosen.cv["mean"],
+                "std": chosen.cv["std"],
+                "per_fold": chosen.cv["per_fold"],
+                "params": _jsonable(chosen.chosen.params),
+                "n_candidates": len(chosen.candidates),
+                "time_s": round(time.perf_counter() - start, 3),
+            }
+        )
+        if best is None or chosen.cv["mean"] > best.cv["mean"]:
+            best = chosen
+    if best is None:
+        msg = f"--model auto: no model of the portfolio can be fit ({rows[-1]['error']})"
+        raise ConfigError(msg)
+    return best, {"portfolio": list(AUTO_PORTFOLIO), "chosen": best.spec.name, "candidates": rows}
+
+
+def _write_oof(
+    path: Path,
+    spec: ModelSpec,
+    chosen: Selection,
+    fit: FeatureTable,
+    y: np.ndarray[Any, Any],
+    groups: np.ndarray[Any, Any],
+    *,
+    output: Path,
+    scaler: str,
+    seed: int,
+    jobs: int,
+) -> dict[str, Any]:
+    """Out-of-fold probabilities of the chosen model on the selection's folds → ``path``."""
+    proba, classes = out_of_fold(
+        spec, chosen.chosen.params, fit.X, y, groups, chosen.splits,
+        scaler=scaler, seed=seed, jobs=jobs,
+    )  # fmt: skip
+    keys = {k: fit.keys[k] for k in KEY_COLUMNS}
+    provenance = {
+        "model": str(output),
+        "model_name": spec.name,
+        "out_of_fold": True,
+        "protocol": chosen.cv["protocol"],
+        "n_folds": chosen.cv["n_folds"],
+    }
+    write_probs(ProbTable(proba, classes, keys, fit.name, provenance, str(path)), path)
+    predicted = np.asarray(classes, dtype=object)[np.argmax(proba, axis=1)]
+    return {
+        "path": str(path),
+        "n_samples": len(y),
+        "protocol": chosen.cv["protocol"],
+        "n_folds": chosen.cv["n_folds"],
+        "accuracy": float(np.mean(predicted == y)),
+    }
+
+
 def train(
     sources: list[Path],
     output: Path,
@@ -153,14 +261,22 @@ def train(
     captures: Path | None = None,
     on_split: Callable[[int, int], None] | None = None,
     cycles: int = 1,
+    search: str = "fast",
+    oof_probs: Path | None = None,
+    drop_small: bool = False,
+    on_model: Callable[[str], None] | None = None,
 ) -> TrainSummary:
-    """Fit ``model`` on the sources and write ``output`` (.skops) with its card.
+    """Fit ``model`` (or ``auto``: the best of AUTO_PORTFOLIO) and write ``output`` + card.
+
+    ``search`` fast (coarse-to-fine) or full grid; ``oof_probs`` writes the chosen model's
+    out-of-fold probabilities (a probability table); ``drop_small`` leaves out classes
+    with fewer than two groups (grouped CV cannot score them) and records them in the card.
 
     ``repeat`` > 0 also scores ``repeat`` random train/test splits with the chosen
     hyper-parameters (seed 001's protocol). ``label_with`` makes each label
     ``<label>/<params[label_with]>`` (e.g. terrain × gait, seed 001 Table IV).
     """
-    spec = model_spec(model)
+    spec = None if model == "auto" else model_spec(model)
     cache = output.parent / ".terrainctl-cache"
     table = load_sources(sources, extractors=extractors, cache=cache)
     if label_with is not None:
@@ -171,34 +287,50 @@ def train(
     if any(label is None for label in table.keys["label"]):
         msg = f"{table.name}: samples without a label; give every recording a label in the manifest"
         raise DatasetError(msg)
+    start = time.perf_counter()
     rows, fit_on = _fit_rows(table, cv)
+    dropped: dict[str, int] = {}
+    if drop_small and cv == "grouped":
+        dropped = drop_small_classes(table, rows)
+        if dropped:
+            table = table.take(~np.isin(table.keys["label"].astype(str), list(dropped)))
+            rows, fit_on = _fit_rows(table, cv)
     fit = table.take(rows)
     y = fit.labels().astype(str)
-    groups = np.array(
-        [
-            g if g is not None else r
-            for g, r in zip(fit.keys["group"], fit.keys["recording_id"], strict=True)
-        ],
-        dtype=object,
-    )
+    groups = _groups(fit)
     n_groups = len(set(groups.tolist()))
+    if len(set(y.tolist())) < 2:
+        only = ", ".join(sorted(set(y.tolist()))) or "none"
+        left = f" after --drop-small-classes dropped {', '.join(dropped)}" if dropped else ""
+        msg = f"only one class ({only}) in the training samples{left}; "
+        msg += "a classifier needs two or more"
+        raise ConfigError(msg)
     # --cv split selects hyper-parameters inside the train split: grouped where it can be
     enough = min(groups_per_class(y, groups).values()) >= 2
     protocol = cv if cv != "split" else ("grouped" if enough else "stratified")
+    options: dict[str, Any] = {
+        "scaler": scaler, "protocol": protocol, "folds": folds, "seed": seed,
+        "search": search, "jobs": jobs,
+    }  # fmt: skip
+    auto = None
+    if spec is None:
+        if grid is not None:
+            msg = "--model auto searches each model's default grid; drop --grid"
+            raise ConfigError(msg)
+        chosen, auto = _auto(fit.X, y, groups, on_model=on_model, **options)
+        spec = chosen.spec
+    else:
+        chosen = select(spec, fit.X, y, groups, grid=grid, on_candidate=on_candidate, **options)
     result = fit_model(
-        spec,
-        fit.X,
-        y,
-        groups,
-        scaler=scaler,
-        protocol=protocol,
-        folds=folds,
-        seed=seed,
-        grid=grid,
-        audit=leakage_audit,
-        jobs=jobs,
-        on_candidate=on_candidate,
-    )
+        spec, fit.X, y, groups, scaler=scaler, protocol=protocol, folds=folds, seed=seed,
+        audit=leakage_audit, jobs=jobs, selection=chosen,
+    )  # fmt: skip
+    oof = None
+    if oof_probs is not None:
+        oof = _write_oof(
+            oof_probs, spec, chosen, fit, y, groups,
+            output=output, scaler=scaler, seed=seed, jobs=jobs,
+        )  # fmt: skip
     repeats = None
     if repeat:
         repeats = repeated_splits(
@@ -246,12 +378,16 @@ def train(
         "params": _jsonable(result.best_params),
         "grid": {
             "space": _jsonable(grid if grid is not None else spec.grid),
+            "search": result.search["search"],
+            "n_points": result.search["n_points"],
             "results": [
                 {"params": _jsonable(c.params), "mean": c.mean, "std": c.std, "per_fold": c.scores}
                 for c in result.candidates
             ],
         },
         "cv": result.cv,
+        "auto": auto,
+        "out_of_fold": oof,
         "leakage_audit": result.audit,
         "repeats": repeats,
         "label_with": label_with,
@@ -263,9 +399,10 @@ def train(
             "per_class": dict(sorted(Counter(y.tolist()).items())),
             "n_groups": n_groups,
             "recording_ids": sorted(set(fit.keys["recording_id"].tolist())),
+            "dropped_classes": dropped,
         },
         "library_versions": _versions(),
-        "fit_time_s": round(result.fit_time_s, 3),
+        "fit_time_s": round(time.perf_counter() - start, 3),
     }
     card_file = save_model(result.pipeline, card, output)
     return TrainSummary(output, card_file, card)

@@ -49,7 +49,12 @@ def train(
         ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.skops).")],
-    model: Annotated[str, typer.Option("--model", help="Model name (see README).")] = "svm-rbf",
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model", help="Model name (see README), or auto: the best of a grouped-CV portfolio."
+        ),
+    ] = "svm-rbf",
     extractor: Annotated[
         list[str] | None,
         typer.Option(
@@ -79,7 +84,31 @@ def train(
         bool,
         typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
     ] = False,
-    jobs: Annotated[int, typer.Option("--jobs", help="Folds fitted in parallel.")] = 1,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs", help="Fits run in parallel.  [default: all cores]", show_default=False
+        ),
+    ] = None,
+    search: Annotated[
+        str,
+        typer.Option(
+            "--search", help="fast (coarse-to-fine over the grid) or full (every grid point)."
+        ),
+    ] = "fast",
+    oof_probs: Annotated[
+        Path | None,
+        typer.Option(
+            "--oof-probs", help="Write the chosen model's out-of-fold probabilities (for fuse)."
+        ),
+    ] = None,
+    drop_small_classes: Annotated[
+        bool,
+        typer.Option(
+            "--drop-small-classes",
+            help="Leave out classes with one group (run), which grouped CV cannot score.",
+        ),
+    ] = False,
     repeat: Annotated[
         int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
     ] = 0,
@@ -101,6 +130,8 @@ def train(
     The final model is fit on the train split (when the table has one), cross-validated
     with folds grouped by run so that windows of one run never sit on both sides.
     """
+    import os
+
     from terrainctl.training import train as run_train
 
     if folds < 2:
@@ -112,6 +143,9 @@ def train(
         MofNCompleteColumn(),
         TimeElapsedColumn(),
     )
+    if jobs is not None and jobs < 1:
+        msg = f"--jobs {jobs}: give 1 or more (default: all {os.cpu_count()} cores)"
+        raise ConfigError(msg)
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
         task = bars.add_task(f"{model} grid", total=None)
         summary = run_train(
@@ -125,7 +159,11 @@ def train(
             seed=seed,
             grid=parse_grid(grid),
             leakage_audit=leakage_audit,
-            jobs=jobs,
+            jobs=jobs or os.cpu_count() or 1,
+            search=search,
+            oof_probs=oof_probs,
+            drop_small=drop_small_classes,
+            on_model=lambda name: bars.update(task, description=f"auto: {name}", completed=0),
             on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
             repeat=repeat,
             test_size=test_size,
@@ -144,6 +182,13 @@ def train(
     table.add_column("what")
     table.add_column("value", overflow="fold")
     training = card["training"]
+    if training.get("dropped_classes"):
+        dropped = training["dropped_classes"]
+        table.add_row(
+            "dropped classes",
+            f"{len(dropped)} with one group: "
+            + ", ".join(f"{c} ({n} rows)" for c, n in dropped.items()),
+        )
     table.add_row(
         "samples",
         f"{training['n_samples']} ({training['fit_on']}), "
@@ -154,9 +199,25 @@ def train(
         f"{len(card['features']['names'])} from "
         + " + ".join(t["extractor"] for t in card["features"]["tables"]),
     )
+    if card.get("auto"):
+        for row in card["auto"]["candidates"]:
+            mark = " ← chosen" if row["model"] == card["auto"]["chosen"] else ""
+            table.add_row(
+                f"auto: {row['model']}",
+                row["error"]
+                if "error" in row
+                else f"CV {row['mean']:.4f} ± {row['std']:.4f}, {row['n_candidates']} "
+                f"candidates, {row['time_s']:.1f} s{mark}",
+            )
+    grid_info = card["grid"]
+    searched = (
+        f" ({grid_info['search']} search of {grid_info['n_points']})"
+        if grid_info.get("n_points", 0) > 1
+        else ""
+    )
     table.add_row(
         "grid",
-        f"{len(card['grid']['results'])} candidates; chosen "
+        f"{len(grid_info['results'])} candidates{searched}; chosen "
         + (json.dumps(card["params"]) if card["params"] else "defaults"),
     )
     cvs = card["cv"]
@@ -191,6 +252,13 @@ def train(
         table.add_row(
             f"{r['repeats']} {r['protocol']} splits",
             f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}{multi}; {rates}",
+        )
+    if card.get("out_of_fold"):
+        o = card["out_of_fold"]
+        table.add_row(
+            "out-of-fold probs",
+            f"{o['path']} ({o['n_samples']} rows, {o['protocol']} {o['n_folds']} folds, "
+            f"accuracy {o['accuracy']:.4f})",
         )
     table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
     table.add_row("card", str(summary.card_path))

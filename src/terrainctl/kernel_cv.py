@@ -1,0 +1,85 @@
+"""Cross-validated accuracy of an RBF SVM over a C × gamma grid from cached kernels.
+
+For each fold the scaler is fit on the training part and the squared distances are
+computed once; for each gamma the kernel ``exp(-gamma · d²)`` is computed once and every C
+is fit on it (``SVC(kernel="precomputed")``). LIBSVM then looks kernel values up instead of
+recomputing them: the same fold scores as fitting ``SVC(kernel="rbf")`` point by point
+(up to float round-off in the kernel), several times faster. Folds × gammas run on threads
+(LIBSVM releases the GIL). The saved model is still an ordinary RBF ``SVC``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+# above this many training rows a fold's kernel matrices (3 of n² float64) get too large
+MAX_ROWS = 6000
+_KEYS = {"clf__C", "clf__gamma"}
+
+
+def applies(pipeline: Any, points: list[dict[str, Any]], n_rows: int) -> bool:
+    """Whether ``pipeline`` is ``scale → SVC(rbf)`` and ``points`` vary only numeric C, gamma."""
+    from sklearn.svm import SVC
+
+    names = [name for name, _ in pipeline.steps]
+    clf = pipeline.steps[-1][1]
+    if names != ["scale", "clf"] or type(clf) is not SVC or clf.kernel != "rbf":
+        return False
+    if n_rows > MAX_ROWS or any(set(p) - _KEYS for p in points):
+        return False
+    gammas = [p.get("clf__gamma", clf.gamma) for p in points]
+    return all(isinstance(g, int | float) and not isinstance(g, bool) for g in gammas)
+
+
+def _sq_distances(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n, m) squared Euclidean distances between the rows of a (n, d) and b (m, d)."""
+    d2 = (a * a).sum(axis=1)[:, None] + (b * b).sum(axis=1)[None, :] - 2.0 * (a @ b.T)
+    result: NDArray[np.float64] = np.maximum(d2, 0.0)
+    return result
+
+
+def fold_scores(
+    pipeline: Any,
+    points: list[dict[str, Any]],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    splits: list[tuple[NDArray[np.intp], NDArray[np.intp]]],
+    jobs: int,
+) -> list[list[float]]:
+    """Accuracy on every fold for every point (``applies`` must hold): (points, folds)."""
+    from joblib import Parallel, delayed
+    from sklearn.base import clone
+    from sklearn.svm import SVC
+
+    clf = pipeline.steps[-1][1]
+    base = clf.get_params() | {"kernel": "precomputed"}
+    gammas = sorted({float(p.get("clf__gamma", clf.gamma)) for p in points})
+    by_gamma = {
+        g: [i for i, p in enumerate(points) if float(p.get("clf__gamma", clf.gamma)) == g]
+        for g in gammas
+    }
+
+    def run(fold: int, gamma: float) -> list[tuple[int, float]]:
+        train, test = splits[fold]
+        scaler = clone(pipeline.steps[0][1]).fit(features[train])
+        a = np.asarray(scaler.transform(features[train]), dtype=np.float64)
+        b = np.asarray(scaler.transform(features[test]), dtype=np.float64)
+        k_train = np.exp(-gamma * _sq_distances(a, a))
+        k_test = np.exp(-gamma * _sq_distances(b, a))
+        scores = []
+        for i in by_gamma[gamma]:
+            C = float(points[i].get("clf__C", clf.C))  # noqa: N806
+            model = SVC(**(base | {"C": C})).fit(k_train, y[train])
+            scores.append((i, float(np.mean(model.predict(k_test) == y[test]))))
+        return scores
+
+    tasks = [(f, g) for f in range(len(splits)) for g in gammas]
+    results = Parallel(n_jobs=jobs, prefer="threads")(delayed(run)(f, g) for f, g in tasks)
+    table = np.zeros((len(points), len(splits)))
+    for (fold, _), scores in zip(tasks, results, strict=True):
+        for i, value in scores:
+            table[i, fold] = value
+    return [[float(v) for v in row] for row in table]
