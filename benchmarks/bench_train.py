@@ -1,6 +1,15 @@
-"""Training time: the seed-000-scale grid search, and a 20,000-sample table.
+"""Training time: fast vs full svm-rbf selection at 2.7k x 200, the seed-000-scale grid
+search, and a 20,000-sample table.
 
-    python benchmarks/bench_train.py [--repeats 3] [--skip-large]
+    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--skip-large]
+
+(s) 2,720 windows x 200 features x 5 classes from 68 runs (the issue-11 wheeled-robot
+    table's shape), + 680 windows of 17 held-out runs: ``train``'s svm-rbf selection with
+    grouped 5-fold CV, ``--search fast`` (coarse-to-fine, cached kernels) vs ``--search
+    full`` (all 110 points, cached kernels) vs scikit-learn's ``GridSearchCV(SVC())`` over
+    the same 110 points and the same folds (the pre-issue-11 path): wall time of the whole
+    fit (selection + the calibrated final fit; GridSearchCV: selection + refit), the chosen
+    point, its CV accuracy, and the held-out accuracy of each choice.
 
 (a) 360 samples × 168 features × 12 classes (seed 000's 30 training steps per terrain,
     Eq. 2's stat+Fourier vector), 60 runs of 6 steps: the default svm-rbf grid (LIBSVM's
@@ -46,6 +55,82 @@ def _table(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, np.array([f"t{c:02d}" for c in y]), groups
 
 
+def _runs_table(n_runs: int, per_run: int, seed: int) -> tuple[np.ndarray, ...]:
+    """(n_runs * per_run, 200) windows of 5 classes; each run adds its own offset."""
+    from sklearn.datasets import make_classification
+
+    x, y = make_classification(
+        n_samples=n_runs * per_run, n_features=200, n_informative=30, n_redundant=30,
+        n_classes=5, n_clusters_per_class=2, class_sep=1.5, flip_y=0.0, random_state=seed,
+    )  # fmt: skip
+    order = np.argsort(y, kind="stable")
+    x, y = x[order], y[order]
+    groups = np.array([f"{c}/{i // per_run}" for c, i in zip(y, range(len(y)), strict=True)])
+    rng = np.random.default_rng(seed)
+    for g in np.unique(groups):
+        x[groups == g] += rng.normal(0, 0.4, x.shape[1])
+    return x, np.array([f"t{c}" for c in y]), groups
+
+
+def selection_speed(repeats: int, jobs: int, only_fast: bool) -> None:
+    import os
+
+    from sklearn.model_selection import GridSearchCV
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import MinMaxScaler
+    from sklearn.svm import SVC
+
+    from terrainctl.models import MODELS
+    from terrainctl.selection import cv_splits, fit_model
+
+    x, y, groups = _runs_table(85, 40, 2)
+    held = np.isin(groups, np.unique(groups)[::5])  # every 5th run: 17 runs held out
+    x_fit, y_fit, g_fit = x[~held], y[~held], groups[~held]
+    spec = MODELS["svm-rbf"]
+    splits = cv_splits("grouped", y_fit, g_fit, folds=5, seed=0)
+    print(
+        f"(s) {len(y_fit)} x {x.shape[1]}, 5 classes, {len(set(g_fit))} runs, grouped 5-fold, "
+        f"--jobs {jobs}; held out: {int(held.sum())} windows of {len(set(groups[held]))} runs; "
+        f"load average before: {os.getloadavg()[0]:.2f}"
+    )
+    ways = ["fast"] if only_fast else ["fast", "full", "GridSearchCV"]
+    times: dict[str, list[float]] = {w: [] for w in ways}
+    chosen: dict[str, tuple[dict, float, float]] = {}
+    for r in range(repeats):
+        for way in ways if r == 0 else ["fast"]:  # the full grids once: minutes each
+            t = time.perf_counter()
+            if way == "GridSearchCV":
+                search = GridSearchCV(
+                    Pipeline([("scale", MinMaxScaler()), ("clf", SVC())]),
+                    spec.grid, cv=splits, scoring="accuracy", n_jobs=jobs,
+                ).fit(x_fit, y_fit)  # fmt: skip
+                times[way].append(time.perf_counter() - t)
+                params, cv = search.best_params_, float(search.best_score_)
+                held_acc = float(np.mean(search.predict(x[held]) == y[held]))
+            else:
+                result = fit_model(spec, x_fit, y_fit, g_fit, seed=0, search=way, jobs=jobs)
+                times[way].append(time.perf_counter() - t)
+                params, cv = result.best_params, result.cv["mean"]
+                held_acc = float(np.mean(result.pipeline.predict(x[held]) == y[held]))
+                n = len(result.candidates)
+                params = params | {"points": n}
+            chosen[way] = (params, cv, held_acc)
+    for way in ways:
+        params, cv, held_acc = chosen[way]
+        ts = ", ".join(f"{v:.1f}" for v in times[way])
+        print(
+            f"    {way:13s} median {statistics.median(times[way]):7.1f} s [{ts}]  chosen {params}"
+            f"  CV {cv:.4f}  held-out {held_acc:.4f}"
+        )
+    if not only_fast:
+        fast = statistics.median(times["fast"])
+        print(
+            f"    full / fast {statistics.median(times['full']) / fast:.1f}x, "
+            f"GridSearchCV / fast {statistics.median(times['GridSearchCV']) / fast:.1f}x; "
+            f"load average after: {os.getloadavg()[0]:.2f}"
+        )
+
+
 def grid_scale(repeats: int) -> None:
     from sklearn.model_selection import GridSearchCV
     from sklearn.pipeline import Pipeline
@@ -62,7 +147,7 @@ def grid_scale(repeats: int) -> None:
     ours, theirs = [], []
     for _ in range(repeats):
         t = time.perf_counter()
-        result = fit_model(spec, x, y, groups, seed=0)
+        result = fit_model(spec, x, y, groups, seed=0, search="full")
         ours.append(time.perf_counter() - t)
         t = time.perf_counter()
         search = GridSearchCV(
@@ -116,7 +201,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-large", action="store_true")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--only-fast", action="store_true", help="(s) without the full grids")
+    parser.add_argument("--only-selection", action="store_true", help="(s) only")
     args = parser.parse_args()
+    selection_speed(args.repeats, args.jobs, args.only_fast)
+    if args.only_selection:
+        return
     grid_scale(args.repeats)
     if not args.skip_large:
         large()

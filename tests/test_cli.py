@@ -57,7 +57,8 @@ def test_ingest_json_summary(tmp_path: Path) -> None:
     )
     assert code == 0
     doc = json.loads(stdout)
-    assert doc["counts"] == {"ingested": 3, "skipped": 0, "failed": 0}
+    assert doc["counts"] == {"ingested": 3, "unchanged": 0, "failed": 0}
+    assert doc["labels"] == {} and doc["unlabelled"] == 3  # files directly under the root
     by_source = {r["source"]: r for r in doc["recordings"]}
     assert by_source["raw_ros1.mcap"]["tables"] == {"ft": 20, "imu": 10, "joints": 6}
     assert by_source["raw_ros1.mcap"]["status"] == "ingested"
@@ -71,15 +72,53 @@ def test_rerun_skips_unchanged_and_force_redoes(tmp_path: Path) -> None:
     shutil.copytree(DATASET / "sand", ds / "sand")
     assert _invoke("ingest", str(ds), "-o", str(out), "--json")[0] == 0
     _, stdout, _ = _invoke("ingest", str(ds), "-o", str(out), "--json")
-    assert json.loads(stdout)["counts"] == {"ingested": 0, "skipped": 3, "failed": 0}
+    doc = json.loads(stdout)
+    # one word for one thing: the table's status column and footer say unchanged too
+    assert doc["counts"] == {"ingested": 0, "unchanged": 3, "failed": 0}
+    assert {r["status"] for r in doc["recordings"]} == {"unchanged"}
+    _, stdout, _ = _invoke("ingest", str(ds), "-o", str(out))
+    assert "0 ingested, 3 unchanged, 0 failed" in stdout and "skipped" not in stdout
+    assert stdout.count("│ unchanged ") == 3
     _, stdout, _ = _invoke("ingest", str(ds), "-o", str(out), "--json", "--force")
-    assert json.loads(stdout)["counts"] == {"ingested": 3, "skipped": 0, "failed": 0}
+    assert json.loads(stdout)["counts"] == {"ingested": 3, "unchanged": 0, "failed": 0}
     # a removed recording disappears from the index and its tables are pruned
     old = {r["source"]: r["recording_id"] for r in recordings(out)}
     (ds / "sand" / "raw_json.mcap").unlink()
     assert _invoke("ingest", str(ds), "-o", str(out))[0] == 0
     assert {r["source"] for r in recordings(out)} == {"sand/ft_table.parquet", "sand/raw_ros1.mcap"}
     assert not list(out.rglob(f"{old['sand/raw_json.mcap']}.parquet"))
+
+
+def test_label_from_pattern_and_label_counts(tmp_path: Path) -> None:
+    # DATASET/<robot>/<terrain>/<run>: the first level would label every run "vulpi"
+    ds = tmp_path / "ds"
+    shutil.copytree(DATASET / "sand", ds / "vulpi" / "sand")
+    shutil.copytree(DATASET / "gravel" / "split_ros2", ds / "vulpi" / "gravel" / "split_ros2")
+    code, stdout, _ = _invoke(
+        "ingest", str(ds), "-o", str(tmp_path / "o"), "--label-from", "{_}/{label}/{_}", "--json"
+    )
+    assert code == 0
+    doc = json.loads(stdout)
+    assert doc["labels"] == {"gravel": 1, "sand": 3} and doc["unlabelled"] == 0
+    assert {r["source"]: r["label"] for r in doc["recordings"]}["vulpi/gravel/split_ros2"] == "gravel"
+    code, stdout, _ = _invoke("ingest", str(ds), "-o", str(tmp_path / "o"))
+    assert "labels (recordings): vulpi 4" in stdout  # without the pattern: the first level
+    # a path that does not match names the pattern and the path
+    code, _, message = _invoke(
+        "ingest", str(ds), "-o", str(tmp_path / "o2"), "--label-from", "{label}/{_}"
+    )
+    assert code == 2
+    assert "--label-from '{label}/{_}': recording 'vulpi/gravel/split_ros2' does not" in message
+    code, _, message = _invoke("ingest", str(ds), "-o", str(tmp_path / "o3"), "--label-from", "{x}")
+    assert code == 2 and "needs {label} exactly once" in message
+
+
+def test_piped_output_keeps_a_table_row_on_one_line(tmp_path: Path) -> None:
+    code, stdout, _ = _invoke("ingest", str(DATASET / "grass"), "-o", str(tmp_path / "o"))
+    assert code == 0
+    # rich would wrap at 80 columns when stdout is not a terminal
+    assert "camera_info:2 cloud:4 depth:7 ft:25 imu:10 joints:6 rgb:8" in stdout
+    assert max(len(line) for line in stdout.splitlines()) > 80
 
 
 def test_keep_going_exit_code_and_error_line(tmp_path: Path) -> None:

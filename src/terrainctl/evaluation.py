@@ -18,7 +18,7 @@ from terrainctl.calibration import expected_calibration_error
 from terrainctl.errors import ConfigError, DatasetError, ModelError
 from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
-from terrainctl.io.model_store import load_model
+from terrainctl.io.model_store import card_path, load_model, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
 from terrainctl.metrics import GATED, check_gates, compare_baseline, score
 
@@ -154,6 +154,7 @@ def evaluate(
     cycles_left = 0
     if cycles > 1:
         probs, cycles_left = multi_cycle(probs, cycles)
+    n_in_sample = _in_sample(probs, model_path)
     labels = probs.labels()
     if labels is None:
         msg = f"{probs.path}: samples without a label cannot be scored (label them in the manifest)"
@@ -179,6 +180,8 @@ def evaluate(
         "pairing": probs.provenance.get("pairing"),
         "cycles": cycles,
         "cycles_dropped": cycles_left,
+        "in_sample": None if n_in_sample is None else n_in_sample > 0,
+        "n_in_sample": n_in_sample,
     }
     failures = _gate(report, minimums or {})
     report["baseline"] = None
@@ -198,6 +201,18 @@ def evaluate(
         title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
         confusion_png(report["confusion"], probs.classes, plot, title)
     return Evaluation(report, probs, failures)
+
+
+def _in_sample(probs: ProbTable, model: Path | None) -> int | None:
+    """How many scored samples come from recordings the model was trained on (the card's
+    ``training.recording_ids``); 0 for out-of-fold probabilities; None when unknown."""
+    if model is None:
+        return 0 if probs.provenance.get("out_of_fold") else None
+    recordings = probs.keys.get("recording_id")
+    if recordings is None:
+        return None
+    trained = read_card(card_path(model))["training"]["recording_ids"]
+    return int(np.isin(recordings.astype(str), np.asarray(trained, dtype=str)).sum())
 
 
 def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:

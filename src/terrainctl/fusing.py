@@ -3,7 +3,9 @@
 Samples are paired by shared ``sample_id`` (``key``), by nearest time within the same
 recording (``nearest``), or — only to reproduce tables of papers whose modalities were
 recorded separately — by position within each true class (``by-label``), which the
-report flags. Each rule of :mod:`terrainctl.fusion` is scored on the paired samples;
+report flags. Each rule of :mod:`terrainctl.fusion` is scored on the paired samples, and
+beside them a learned combiner, ``stacking``: logistic regression over the classifiers'
+log-probabilities, scored out of fold (folds grouped by run where every class has two);
 ``subsets`` scores every modality subset (seed 000 Tables 3–4, a modality-dropout
 report), ``stages`` the data-acquisition scenario of seed 000 §4.3.
 """
@@ -32,6 +34,9 @@ from terrainctl.io.probs import ProbTable, read_probs, write_probs
 from terrainctl.metrics import score
 
 ALIGNS = ("key", "nearest", "by-label")
+LEARNED = ("stacking",)
+ALL_RULES = RULES + LEARNED
+_FLOOR = 1e-6  # log-probability floor of the stacking features
 BY_LABEL_FLAG = (
     "by-label pairing: samples of different modalities were paired within each true "
     "class, not observed together — valid only for reproducing the papers' tables"
@@ -65,6 +70,7 @@ class FuseResult:
     subsets: list[dict[str, Any]] = field(default_factory=list)
     stages: list[dict[str, Any]] = field(default_factory=list)
     calibration: dict[str, dict[str, float]] | None = None
+    stacking: dict[str, Any] | None = None
     written: dict[str, str] | None = None
     flags: list[str] = field(default_factory=list)
 
@@ -170,6 +176,10 @@ def _groups(table: ProbTable) -> NDArray[Any]:
 
 def _scores(paired: Paired, members: list[int], rule: str) -> dict[str, float]:
     fused = paired.P[members[0]] if len(members) == 1 else combine(paired.P[members], rule)
+    return _scored(paired, fused)
+
+
+def _scored(paired: Paired, fused: NDArray[np.float64]) -> dict[str, float]:
     predicted = np.asarray(paired.classes, dtype=object)[decide(fused)]
     s = score(paired.labels, predicted, paired.classes)
     return {
@@ -180,8 +190,36 @@ def _scores(paired: Paired, members: list[int], rule: str) -> dict[str, float]:
 
 
 def _best(rules: dict[str, dict[str, float]]) -> str:
-    """The rule with the highest accuracy; ties go to the earlier rule of RULES."""
-    return max(rules, key=lambda r: (rules[r]["accuracy"], -RULES.index(r)))
+    """The rule with the highest accuracy; ties go to the earlier rule of ALL_RULES."""
+    return max(rules, key=lambda r: (rules[r]["accuracy"], -ALL_RULES.index(r)))
+
+
+def stack(
+    paired: Paired, *, folds: int = 5, seed: int = 0
+) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    """Out-of-fold stacked probabilities (m, k): logistic regression over the R tables'
+    log-probabilities (m, R·k), each sample predicted by a combiner fit on other folds.
+
+    Folds are grouped (the first table's group, else recording) when every class has two
+    or more groups, else stratified; the returned info says which.
+    """
+    from sklearn.linear_model import LogisticRegression
+
+    from terrainctl.selection import cv_splits, groups_per_class
+
+    y = np.asarray(paired.labels, dtype=str)
+    groups = np.asarray(paired.groups[0], dtype=object)
+    protocol = "grouped" if min(groups_per_class(y, groups).values()) >= 2 else "stratified"
+    splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
+    x = np.log(np.maximum(np.concatenate(list(paired.P), axis=1), _FLOOR))
+    fused = np.zeros((len(y), len(paired.classes)))
+    for train, test in splits:
+        model = LogisticRegression(max_iter=5000, random_state=seed).fit(x[train], y[train])
+        columns = np.array([paired.classes.index(str(c)) for c in model.classes_], dtype=np.intp)
+        fused[np.ix_(test, columns)] = model.predict_proba(x[test])
+    info = {"combiner": "logistic regression over log-probabilities", "protocol": protocol,
+            "n_folds": len(splits)}  # fmt: skip
+    return fused, info
 
 
 def _parse_stages(stages: list[str], names: list[str]) -> list[list[int]]:
@@ -214,8 +252,8 @@ def fuse(
     output: Path | None = None,
 ) -> FuseResult:
     """Pair the tables, score the rules, optionally write the fused probability table."""
-    if rule != "all" and rule not in RULES:
-        msg = f"--rule {rule!r}: unknown (use {', '.join(RULES)} or all)"
+    if rule != "all" and rule not in ALL_RULES:
+        msg = f"--rule {rule!r}: unknown (use {', '.join(ALL_RULES)} or all)"
         raise ConfigError(msg)
     raw = [read_probs(path) for path in paths]
     if split == "auto":
@@ -231,7 +269,19 @@ def fuse(
     if calibrate is not None:
         calibration = _calibrate(paired, calibrate, seed)
     everyone = list(range(len(paired.names)))
-    rules = {r: _scores(paired, everyone, r) for r in (RULES if rule == "all" else (rule,))}
+    fixed = RULES if rule == "all" else tuple(r for r in (rule,) if r in RULES)
+    rules = {r: _scores(paired, everyone, r) for r in fixed}
+    stacked, stacking = None, None
+    if rule in ("all", "stacking"):
+        try:
+            stacked, stacking = stack(paired, seed=seed)
+        except ConfigError as err:
+            if rule == "stacking":
+                msg = f"--rule stacking cannot be cross-validated here: {err}"
+                raise ConfigError(msg) from None
+            stacking = {"skipped": str(err)}  # too few samples: the fixed rules only
+        else:
+            rules["stacking"] = _scored(paired, stacked)
     result = FuseResult(
         paired.names,
         paired.classes,
@@ -241,6 +291,7 @@ def fuse(
         paired.unpaired,
         rules,
         calibration=calibration,
+        stacking=stacking,
     )
     if align == "by-label":
         result.flags.append(BY_LABEL_FLAG)
@@ -263,7 +314,9 @@ def fuse(
         )
     if output is not None:
         written = rule if rule != "all" else _best(rules)
-        fused = combine(paired.P, written)
+        fused = (
+            stacked if written == "stacking" and stacked is not None else combine(paired.P, written)
+        )
         provenance = {
             "rule": written,
             "pairing": align,

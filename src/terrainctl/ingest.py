@@ -198,13 +198,14 @@ def ingest(
     force: bool = False,
     ros_distro: str | None = None,
     progress: IngestProgress | None = None,
+    label_from: str | None = None,
 ) -> IngestSummary:
     """Ingest every recording of ``dataset`` into ``captures``; see the module docstring.
 
     Raises the first recording's TerrainctlError unless ``keep_going``; failures are then
     listed in the summary (and ``recordings.parquet``) instead.
     """
-    specs = discover(dataset)
+    specs = discover(dataset, label_from)  # label_from: io.dataset.LabelPattern
     root = dataset if dataset.is_dir() else dataset.parent
     config = load_config(root, topic_overrides, ros_distro)
     try:

@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-# above this many training rows a fold's kernel matrices (3 of n² float64) get too large
-MAX_ROWS = 6000
+# above this many rows the folds' cached distance matrices (about 1.2 n² float64 in all,
+# plus two kernels per thread) get too large
+MAX_ROWS = 5000
 _KEYS = {"clf__C", "clf__gamma"}
 
 
@@ -62,13 +63,20 @@ def fold_scores(
         for g in gammas
     }
 
-    def run(fold: int, gamma: float) -> list[tuple[int, float]]:
+    def distances(fold: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         train, test = splits[fold]
         scaler = clone(pipeline.steps[0][1]).fit(features[train])
         a = np.asarray(scaler.transform(features[train]), dtype=np.float64)
         b = np.asarray(scaler.transform(features[test]), dtype=np.float64)
-        k_train = np.exp(-gamma * _sq_distances(a, a))
-        k_test = np.exp(-gamma * _sq_distances(b, a))
+        return _sq_distances(a, a), _sq_distances(b, a)
+
+    pool = Parallel(n_jobs=jobs, prefer="threads")
+    cached = pool(delayed(distances)(f) for f in range(len(splits)))
+
+    def run(fold: int, gamma: float) -> list[tuple[int, float]]:
+        train, test = splits[fold]
+        k_train = np.exp(-gamma * cached[fold][0])
+        k_test = np.exp(-gamma * cached[fold][1])
         scores = []
         for i in by_gamma[gamma]:
             C = float(points[i].get("clf__C", clf.C))  # noqa: N806
@@ -77,7 +85,7 @@ def fold_scores(
         return scores
 
     tasks = [(f, g) for f in range(len(splits)) for g in gammas]
-    results = Parallel(n_jobs=jobs, prefer="threads")(delayed(run)(f, g) for f, g in tasks)
+    results = pool(delayed(run)(f, g) for f, g in tasks)
     table = np.zeros((len(points), len(splits)))
     for (fold, _), scores in zip(tasks, results, strict=True):
         for i, value in scores:

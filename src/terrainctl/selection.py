@@ -105,6 +105,16 @@ def _quiet_fit() -> Iterator[None]:
         yield
 
 
+@contextmanager
+def _threads() -> Iterator[None]:
+    """joblib on threads: the calibration folds of LIBSVM (which releases the GIL) start in
+    milliseconds instead of spawning worker processes."""
+    from joblib import parallel_config
+
+    with parallel_config(backend="threading"):
+        yield
+
+
 def _fold_scores(
     pipeline: Any, features: NDArray[Any], y: NDArray[Any], splits: Splits, jobs: int
 ) -> list[float]:
@@ -364,7 +374,7 @@ def fit_model(
     final, probability = final_pipeline(
         spec, chosen.params, y, groups, scaler=scaler, seed=seed, jobs=jobs
     )
-    with _quiet_fit():
+    with _quiet_fit(), _threads():
         final.fit(features, y)
     return FitResult(
         final,

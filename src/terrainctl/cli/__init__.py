@@ -9,6 +9,7 @@ cannot be written; 5 an ``evaluate`` quality gate failed.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -29,8 +30,15 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+# piped or redirected (not a terminal, no COLUMNS): a wide fixed layout instead of rich's
+# 80 columns, so scripts and CI logs get one table row per line
+PIPED_WIDTH = 200
 out = Console()
+if not out.is_terminal and "COLUMNS" not in os.environ:
+    out = Console(width=PIPED_WIDTH)
 err = Console(stderr=True)
+# the CLI's word for a recording whose content is unchanged since the last ingest
+_STATUS = {"skipped": "unchanged"}
 
 
 def _version(value: bool) -> None:
@@ -79,6 +87,7 @@ def _summary_table(summary: Any) -> Table:
     table.add_column("span", justify="right")
     for row in summary.recordings:
         status = summary.status.get(row["recording_id"], "failed")
+        status = _STATUS.get(status, status)
         tables = " ".join(f"{m}:{n}" for m, n in (row["tables"] or []))
         span = f"{row['duration_s']:.1f}s" if row["duration_s"] is not None else ""
         table.add_row(
@@ -89,23 +98,44 @@ def _summary_table(summary: Any) -> Table:
             str(row["n_messages"]),
             tables or "-",
             span,
-            style={"failed": "red", "skipped": "dim"}.get(status, ""),
+            style={"failed": "red", "unchanged": "dim"}.get(status, ""),
         )
     return table
+
+
+def _counts(summary: Any) -> dict[str, int]:
+    """Recordings per status, in the CLI's words (ingested, unchanged, failed)."""
+    return {_STATUS.get(k, k): n for k, n in summary.counts().items()}
+
+
+def _label_counts(summary: Any) -> tuple[dict[str, int], int]:
+    """Recordings per label found (failed ones included), and how many have no label."""
+    found: dict[str, int] = {}
+    for row in summary.recordings:
+        if row["label"]:
+            found[row["label"]] = found.get(row["label"], 0) + 1
+    return dict(sorted(found.items())), sum(1 for r in summary.recordings if not r["label"])
 
 
 def _json_summary(summary: Any) -> dict[str, Any]:
     recordings = []
     for row in summary.recordings:
+        status = summary.status.get(row["recording_id"])
         recordings.append(
             row
             | {
-                "status": summary.status.get(row["recording_id"]),
+                "status": _STATUS.get(status, status),
                 "tables": dict(row["tables"] or []),
                 "params": json.loads(row["params"] or "{}"),
             }
         )
-    return {"captures": str(summary.captures), "counts": summary.counts(), "recordings": recordings}
+    return {
+        "captures": str(summary.captures),
+        "counts": _counts(summary),
+        "labels": _label_counts(summary)[0],
+        "unlabelled": _label_counts(summary)[1],
+        "recordings": recordings,
+    }
 
 
 @app.command()
@@ -134,6 +164,14 @@ def ingest(
             help="ROS 2 typestore for files that store no message definitions [default: humble].",
         ),
     ] = None,
+    label_from: Annotated[
+        str | None,
+        typer.Option(
+            "--label-from",
+            help="Label from the path under DATASET: {label} one level, {_} any level, "
+            "* within a level, ** any levels; e.g. '{_}/{label}/{_}'.  [default: first level]",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -153,14 +191,18 @@ def ingest(
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
         summary = run_ingest(
             dataset, output, topic_overrides=overrides, keep_going=keep_going, force=force,
-            ros_distro=ros_distro, progress=_RichProgress(bars),
+            ros_distro=ros_distro, progress=_RichProgress(bars), label_from=label_from,
         )  # fmt: skip
     if as_json:
         sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")
     else:
         out.print(_summary_table(summary))
-        n = summary.counts()
-        out.print(f"{n['ingested']} ingested, {n['skipped']} unchanged, {n['failed']} failed")
+        n = _counts(summary)
+        out.print(f"{n['ingested']} ingested, {n['unchanged']} unchanged, {n['failed']} failed")
+        found, unlabelled = _label_counts(summary)
+        labels = ", ".join(f"{k} {v}" for k, v in found.items()) or "none"
+        missing = f"; {unlabelled} without a label" if unlabelled else ""
+        out.print(f"labels (recordings): {labels}{missing}", highlight=False)
     for row in summary.failed:
         err.print(f"[red]error:[/red] {row['error']}", highlight=False, soft_wrap=True)
     if summary.failed:

@@ -16,7 +16,10 @@ def fuse(
     probs: Annotated[list[Path], typer.Argument(help="Probability tables, one per classifier.")],
     rule: Annotated[
         str,
-        typer.Option("--rule", help="min, max, median, product (log space), sum, mean, or all."),
+        typer.Option(
+            "--rule",
+            help="min, max, median, product (log space), sum, mean, stacking (learned), or all.",
+        ),
     ] = "product",
     align: Annotated[
         str,
@@ -45,7 +48,9 @@ def fuse(
     calibrate: Annotated[
         str | None, typer.Option("--calibrate", help="sigmoid or isotonic, cross-fitted by group.")
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed for calibration folds.")] = 0,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Random seed for calibration / stacking folds.")
+    ] = 0,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Fused probability table to write.")
     ] = None,
@@ -96,6 +101,15 @@ def fuse(
             cal.add_row(name, f"{e['before']:.4f}", f"{e['after']:.4f}")
         out.print(cal)
     out.print(_rules_table(result.rules, "rules"))
+    if result.stacking and "skipped" in result.stacking:
+        out.print(f"stacking: not scored ({result.stacking['skipped']})", highlight=False)
+    elif result.stacking:
+        st = result.stacking
+        out.print(
+            f"stacking: {st['combiner']}, scored out of fold ({st['protocol']}, "
+            f"{st['n_folds']} folds)",
+            highlight=False,
+        )
     if result.subsets:
         out.print(_subsets_table(result.subsets))
     if result.stages:

@@ -268,7 +268,10 @@ def train(
 def confusion_table(report: dict[str, Any]) -> Table:
     """The confusion matrix, true classes down (numbered), predicted classes across."""
     classes = report["classes"]
-    table = Table(title="confusion (rows true, columns predicted)", title_justify="left")
+    title = "confusion (rows true, columns predicted)"
+    if report.get("in_sample"):
+        title += " · IN-SAMPLE (trained on these recordings)"
+    table = Table(title=title, title_justify="left")
     table.add_column("true class")
     for k in range(len(classes)):
         table.add_column(str(k + 1), justify="right")
@@ -371,6 +374,12 @@ def evaluate(
             f"ECE {report['ece']:.4f}",
             highlight=False,
         )
+        if report.get("in_sample"):
+            out.print(
+                f"[yellow]in-sample: {report['n_in_sample']} of {report['n_samples']} samples "
+                "come from recordings the model was trained on (its card's "
+                "training.recording_ids); not a held-out score[/yellow]"
+            )
         if report["absent"]:
             out.print(
                 f"no test samples of: {', '.join(report['absent'])} (left out of macro averages)"

@@ -162,19 +162,80 @@ def parse_topic_overrides(values: list[str], modalities: tuple[str, ...]) -> dic
     return out
 
 
-def discover(root: Path) -> list[RecordingSpec]:
-    """The recordings of dataset ``root``, in a deterministic (sorted) order."""
+class LabelPattern:
+    """``--label-from``: the label read from a recording's path relative to the dataset root.
+
+    Segments are separated by ``/`` and matched against the path's parts one to one:
+    ``{label}`` is the label (once), ``{_}`` any one part, ``*`` any characters within a
+    part, ``**`` any number of parts; anything else is literal. E.g. ``{_}/{label}/{_}``
+    labels ``vulpi/gravel/run3.mcap`` gravel, ``**/{label}_*.mcap`` labels ``a/b/sand_2.mcap``
+    sand.
+    """
+
+    def __init__(self, pattern: str) -> None:
+        import re
+
+        self.pattern = pattern
+        segments = pattern.strip("/").split("/")
+        if pattern.count("{label}") != 1:
+            example = "'{_}/{label}/{_}'"
+            msg = f"--label-from {pattern!r}: needs {{label}} exactly once, e.g. {example}"
+            raise ConfigError(msg)
+        unknown = sorted(set(re.findall(r"\{([^}]*)\}", pattern)) - {"label", "_"})
+        if unknown or any(seg == "" for seg in segments):
+            what = f"unknown field {{{unknown[0]}}}" if unknown else "an empty segment"
+            msg = f"--label-from {pattern!r}: {what} (use {{label}}, {{_}}, * and **)"
+            raise ConfigError(msg)
+        regex = ""
+        for i, seg in enumerate(segments):
+            last = i == len(segments) - 1
+            if seg == "**":
+                regex = regex.removesuffix("/") + "(?:/[^/]+)*" if last else regex + "(?:[^/]+/)*"
+                continue
+            for token in re.split(r"(\{label\}|\{_\}|\*)", seg):
+                regex += {"{label}": "(?P<label>[^/]+)", "{_}": "[^/]+", "*": "[^/]*"}.get(
+                    token, re.escape(token)
+                )
+            regex += "" if last else "/"
+        self._regex = re.compile(regex)
+
+    def label(self, relative: str) -> str:
+        """The label of a path relative to the root, or a DatasetError naming both."""
+        match = self._regex.fullmatch(relative)
+        if match is None or not match.group("label"):
+            msg = (
+                f"--label-from {self.pattern!r}: recording {relative!r} does not match "
+                "(each / separates one folder level; {_} is any one level, ** any number)"
+            )
+            raise DatasetError(msg)
+        return match.group("label")
+
+
+def discover(root: Path, label_from: str | None = None) -> list[RecordingSpec]:
+    """The recordings of dataset ``root``, in a deterministic (sorted) order.
+
+    ``label_from`` (a :class:`LabelPattern`) labels each recording from its path relative
+    to the root instead of the first folder level; a manifest's own labels still win.
+    """
+    pattern = LabelPattern(label_from) if label_from is not None else None
     if not root.exists():
         msg = f"{root}: no such file or directory"
         raise DatasetError(msg)
     if root.is_file() or (root / "metadata.yaml").is_file():
-        return [RecordingSpec(path=root, source=root.name)]
+        only = pattern.label(root.name) if pattern else None
+        return [RecordingSpec(path=root, source=root.name, label=only)]
     if (root / "manifest.toml").is_file():
-        return _from_manifest(root, _manifest_toml(root / "manifest.toml"), root / "manifest.toml")
+        where = root / "manifest.toml"
+        return _from_manifest(root, _manifest_toml(where), where, pattern)
     if (root / "manifest.csv").is_file():
-        return _from_manifest(root, _manifest_csv(root / "manifest.csv"), root / "manifest.csv")
+        where = root / "manifest.csv"
+        return _from_manifest(root, _manifest_csv(where), where, pattern)
+
+    def label(path: Path) -> str | None:
+        return pattern.label(path.relative_to(root).as_posix()) if pattern else _label(root, path)
+
     specs = [
-        RecordingSpec(path=path, source=path.relative_to(root).as_posix(), label=_label(root, path))
+        RecordingSpec(path=path, source=path.relative_to(root).as_posix(), label=label(path))
         for path in _walk_logs(root)
     ]
     if not specs:
@@ -256,7 +317,9 @@ def _scalar(value: str) -> float | str:
         return value
 
 
-def _from_manifest(root: Path, entries: list[dict[str, Any]], where: Path) -> list[RecordingSpec]:
+def _from_manifest(
+    root: Path, entries: list[dict[str, Any]], where: Path, pattern: LabelPattern | None = None
+) -> list[RecordingSpec]:
     specs = []
     for entry in entries:
         path = Path(entry["file"])
@@ -268,12 +331,18 @@ def _from_manifest(root: Path, entries: list[dict[str, Any]], where: Path) -> li
         if start is not None and end is not None and end <= start:
             msg = f"{where}: recording {entry['file']!r}: end {end} s is not after start {start} s"
             raise ConfigError(msg)
+        if entry.get("label"):
+            label = entry["label"]
+        elif path.is_relative_to(root):
+            relative = path.relative_to(root).as_posix()
+            label = pattern.label(relative) if pattern else _label(root, path)
+        else:
+            label = None
         specs.append(
             RecordingSpec(
                 path=path,
                 source=entry["file"],
-                label=entry.get("label")
-                or (_label(root, path) if path.is_relative_to(root) else None),
+                label=label,
                 split=entry.get("split"),
                 group=entry.get("group"),
                 start_s=start,
