@@ -100,7 +100,9 @@ def test_label_from_pattern_and_label_counts(tmp_path: Path) -> None:
     assert code == 0
     doc = json.loads(stdout)
     assert doc["labels"] == {"gravel": 1, "sand": 3} and doc["unlabelled"] == 0
-    assert {r["source"]: r["label"] for r in doc["recordings"]}["vulpi/gravel/split_ros2"] == "gravel"
+    assert {r["source"]: r["label"] for r in doc["recordings"]}[
+        "vulpi/gravel/split_ros2"
+    ] == "gravel"
     code, stdout, _ = _invoke("ingest", str(ds), "-o", str(tmp_path / "o"))
     assert "labels (recordings): vulpi 4" in stdout  # without the pattern: the first level
     # a path that does not match names the pattern and the path

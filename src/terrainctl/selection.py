@@ -149,6 +149,7 @@ SEARCHES = ("fast", "full")
 # grids this small are searched in full even with search="fast"
 _SMALL_GRID = 12
 _REFINE_TOP = 2
+_CLIMBS = 3
 
 
 def _grid_axes(space: dict[str, list[Any]]) -> tuple[list[str], list[list[Any]]]:
@@ -158,11 +159,19 @@ def _grid_axes(space: dict[str, list[Any]]) -> tuple[list[str], list[list[Any]]]
 
 
 def _coarse(sizes: list[int]) -> list[tuple[int, ...]]:
-    """Every other value of each axis (axes of 1-2 values whole), in grid order."""
+    """Every other value of each axis (axes of 1-2 values whole), in grid order; the last
+    axis is staggered (odd values on every other row), so the coarse points lie on every
+    diagonal of the grid — an RBF SVM's best points run along a C·gamma diagonal."""
     import itertools
 
-    axes = [list(range(0, n, 2)) if n > 2 else list(range(n)) for n in sizes]
-    return list(itertools.product(*axes))
+    axes = [list(range(0, n, 2)) if n > 2 else list(range(n)) for n in sizes[:-1]]
+    last = sizes[-1]
+    points: list[tuple[int, ...]] = []
+    for head in itertools.product(*axes):
+        shift = sum(i // 2 for i in head) % 2 if last > 2 else 0
+        tail = range(shift, last, 2) if last > 2 else range(last)
+        points.extend((*head, j) for j in tail)
+    return points
 
 
 def _neighbours(point: tuple[int, ...], sizes: list[int]) -> list[tuple[int, ...]]:
@@ -230,9 +239,11 @@ def select(
 ) -> Selection:
     """Cross-validate the grid (``fast``: coarse-to-fine, ``full``: every point); no final fit.
 
-    ``fast`` scores every other value of each axis, then every neighbour of the best
-    ``_REFINE_TOP`` points on the full grid, and chooses among all points scored; grids of
-    up to ``_SMALL_GRID`` points are scored in full. Ties go to the first point in grid order.
+    ``fast`` scores every other value of each axis (``_coarse``), then every neighbour of
+    the best ``_REFINE_TOP`` points on the full grid, then the neighbours of the best point
+    while it has unscored ones (at most ``_CLIMBS`` times), and chooses among all points
+    scored; grids of up to ``_SMALL_GRID`` points are scored in full. Ties go to the first
+    point in grid order.
     """
     import itertools
 
@@ -260,15 +271,22 @@ def select(
         if on_candidate is not None:
             on_candidate(len(scored), len(scored) if fast else len(everything))
 
-    run(rounds[0])
-    if fast:
-        ranked = sorted(
+    def ranked() -> list[tuple[int, ...]]:
+        return sorted(
             (p for p, s in scored.items() if s is not None),
             key=lambda p: (-float(np.mean(scored[p])), order[p]),  # type: ignore[arg-type]
         )
-        extra = {n for p in ranked[:_REFINE_TOP] for n in _neighbours(p, sizes)} - set(scored)
-        if extra:
+
+    run(rounds[0])
+    if fast:
+        # the neighbours of the best coarse points, then of the best point while it moves
+        tops = ranked()[:_REFINE_TOP]
+        for _ in range(1 + _CLIMBS):
+            extra = {n for p in tops for n in _neighbours(p, sizes)} - set(scored)
+            if not extra:
+                break
             run(sorted(extra, key=order.__getitem__))
+            tops = ranked()[:1]
     candidates = []
     for p in sorted(scored, key=order.__getitem__):
         scores = scored[p]
