@@ -93,23 +93,30 @@ def selection_speed(repeats: int, jobs: int, only_fast: bool) -> None:
         f"--jobs {jobs}; held out: {int(held.sum())} windows of {len(set(groups[held]))} runs; "
         f"load average before: {os.getloadavg()[0]:.2f}"
     )
+    from joblib import parallel_config
+
     ways = ["fast"] if only_fast else ["fast", "full", "GridSearchCV"]
     times: dict[str, list[float]] = {w: [] for w in ways}
+    cpu: dict[str, list[float]] = {w: [] for w in ways}
     chosen: dict[str, tuple[dict, float, float]] = {}
     for r in range(repeats):
         for way in ways if r == 0 else ["fast"]:  # the full grids once: minutes each
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             if way == "GridSearchCV":
-                search = GridSearchCV(
-                    Pipeline([("scale", MinMaxScaler()), ("clf", SVC())]),
-                    spec.grid, cv=splits, scoring="accuracy", n_jobs=jobs,
-                ).fit(x_fit, y_fit)  # fmt: skip
+                # threads (LIBSVM releases the GIL), so that process_time counts every fit
+                with parallel_config(backend="threading"):
+                    search = GridSearchCV(
+                        Pipeline([("scale", MinMaxScaler()), ("clf", SVC())]),
+                        spec.grid, cv=splits, scoring="accuracy", n_jobs=jobs,
+                    ).fit(x_fit, y_fit)  # fmt: skip
                 times[way].append(time.perf_counter() - t)
+                cpu[way].append(time.process_time() - c)
                 params, cv = search.best_params_, float(search.best_score_)
                 held_acc = float(np.mean(search.predict(x[held]) == y[held]))
             else:
                 result = fit_model(spec, x_fit, y_fit, g_fit, seed=0, search=way, jobs=jobs)
                 times[way].append(time.perf_counter() - t)
+                cpu[way].append(time.process_time() - c)
                 params, cv = result.best_params, result.cv["mean"]
                 held_acc = float(np.mean(result.pipeline.predict(x[held]) == y[held]))
                 n = len(result.candidates)
@@ -119,14 +126,18 @@ def selection_speed(repeats: int, jobs: int, only_fast: bool) -> None:
         params, cv, held_acc = chosen[way]
         ts = ", ".join(f"{v:.1f}" for v in times[way])
         print(
-            f"    {way:13s} median {statistics.median(times[way]):7.1f} s [{ts}]  chosen {params}"
-            f"  CV {cv:.4f}  held-out {held_acc:.4f}"
+            f"    {way:13s} wall median {statistics.median(times[way]):6.1f} s [{ts}], CPU "
+            f"{statistics.median(cpu[way]):6.1f} s  chosen {params}  CV {cv:.4f}  "
+            f"held-out {held_acc:.4f}"
         )
     if not only_fast:
         fast = statistics.median(times["fast"])
+        fast_cpu = statistics.median(cpu["fast"])
         print(
-            f"    full / fast {statistics.median(times['full']) / fast:.1f}x, "
-            f"GridSearchCV / fast {statistics.median(times['GridSearchCV']) / fast:.1f}x; "
+            f"    wall: full / fast {statistics.median(times['full']) / fast:.1f}x, "
+            f"GridSearchCV / fast {statistics.median(times['GridSearchCV']) / fast:.1f}x; CPU: "
+            f"full / fast {statistics.median(cpu['full']) / fast_cpu:.1f}x, GridSearchCV / "
+            f"fast {statistics.median(cpu['GridSearchCV']) / fast_cpu:.1f}x; "
             f"load average after: {os.getloadavg()[0]:.2f}"
         )
 

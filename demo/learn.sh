@@ -16,7 +16,8 @@ $T features "$W/captures" -o "$W/features" --jobs 2 \
   --extractor cloud-patch --extractor vision-hsv
 mkdir -p "$W/reports"
 for f in tactile-stats tactile-fft tactile-stats+fft cloud-patch vision-hsv; do
-  $T train "$W/features/$f.parquet" -o "$W/models/$f.skops" --model svm-rbf --cv split --jobs 2 >/dev/null
+  $T train "$W/features/$f.parquet" -o "$W/models/$f.skops" --model svm-rbf --search full --cv split \
+    --jobs 2 >/dev/null
   $T evaluate "$W/models/$f.skops" "$W/features/$f.parquet" --split test --json \
     --probs-out "$W/probs/$f.parquet" --plot "$W/plots/confusion-$f.png" > "$W/reports/$f.json"
 done

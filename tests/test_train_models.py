@@ -119,6 +119,12 @@ def test_drop_small_classes_drops_exactly_the_single_run_class(tmp_path: Path) -
     assert card["training"]["dropped_classes"] == {"sand": 24}
     assert card["classes"] == ["grass", "gravel"]
     assert card["training"]["n_samples"] == 2 * 3 * 6  # train split of the two others
+    # evaluate leaves the dropped class out and says so; 36 of the 48 rows left are in-sample
+    code, stdout, _ = invoke("evaluate", model, features, "--split", "all", "--json")
+    report = json.loads(stdout)
+    assert code == 0 and report["dropped_classes"] == {"sand": 24}
+    assert report["split"] == "all" and report["n_samples"] == 2 * 4 * 6
+    assert report["in_sample"] is True and report["n_in_sample"] == 2 * 3 * 6
 
 
 class _Recorder(ClassifierMixin, BaseEstimator):  # type: ignore[misc]

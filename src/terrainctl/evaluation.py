@@ -149,6 +149,7 @@ def evaluate(
         msg = "several probability tables: combine them with `terrainctl fuse` first"
         raise ConfigError(msg)
     probs, chosen = select_split(probs, split)
+    probs, left_out = _leave_out_dropped(probs, model_path)
     if collapse:
         probs = collapse_classes(probs)
     cycles_left = 0
@@ -180,6 +181,7 @@ def evaluate(
         "pairing": probs.provenance.get("pairing"),
         "cycles": cycles,
         "cycles_dropped": cycles_left,
+        "dropped_classes": left_out,
         "in_sample": None if n_in_sample is None else n_in_sample > 0,
         "n_in_sample": n_in_sample,
     }
@@ -201,6 +203,23 @@ def evaluate(
         title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
         confusion_png(report["confusion"], probs.classes, plot, title)
     return Evaluation(report, probs, failures)
+
+
+def _leave_out_dropped(probs: ProbTable, model: Path | None) -> tuple[ProbTable, dict[str, int]]:
+    """Rows of the classes the model was trained without (``train --drop-small-classes``,
+    the card's ``training.dropped_classes``) left out, and how many per class."""
+    labels = probs.keys.get("label")
+    if model is None or labels is None:
+        return probs, {}
+    dropped = read_card(card_path(model))["training"].get("dropped_classes") or {}
+    out = {c: int((labels == c).sum()) for c in sorted(dropped) if (labels == c).any()}
+    if not out:
+        return probs, {}
+    rows = ~np.isin(labels.astype(str), list(out))
+    keys = {k: v[rows] for k, v in probs.keys.items()}
+    return ProbTable(
+        probs.P[rows], probs.classes, keys, probs.source, probs.provenance, probs.path
+    ), out
 
 
 def _in_sample(probs: ProbTable, model: Path | None) -> int | None:

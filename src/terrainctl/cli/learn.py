@@ -374,6 +374,9 @@ def evaluate(
             f"ECE {report['ece']:.4f}",
             highlight=False,
         )
+        if report.get("dropped_classes"):
+            left = ", ".join(f"{c} ({n})" for c, n in report["dropped_classes"].items())
+            out.print(f"left out (the model was trained without them): {left}", highlight=False)
         if report.get("in_sample"):
             out.print(
                 f"[yellow]in-sample: {report['n_in_sample']} of {report['n_samples']} samples "
