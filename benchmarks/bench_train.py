@@ -1,7 +1,7 @@
 """Training time: fast vs full svm-rbf selection at 2.7k x 200, the seed-000-scale grid
 search, and a 20,000-sample table.
 
-    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--skip-large]
+    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--parts s,a,b]
 
 (s) 2,720 windows x 200 features x 5 classes from 68 runs (the issue-11 wheeled-robot
     table's shape), + 680 windows of 17 held-out runs: ``train``'s svm-rbf selection with
@@ -211,16 +211,16 @@ def large() -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--skip-large", action="store_true")
+    parser.add_argument("--parts", default="s,a,b", help="which of (s), (a), (b) to run")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--only-fast", action="store_true", help="(s) without the full grids")
-    parser.add_argument("--only-selection", action="store_true", help="(s) only")
     args = parser.parse_args()
-    selection_speed(args.repeats, args.jobs, args.only_fast)
-    if args.only_selection:
-        return
-    grid_scale(args.repeats)
-    if not args.skip_large:
+    parts = args.parts.split(",")
+    if "s" in parts:
+        selection_speed(args.repeats, args.jobs, args.only_fast)
+    if "a" in parts:
+        grid_scale(args.repeats)
+    if "b" in parts:
         large()
 
 

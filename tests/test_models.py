@@ -173,7 +173,8 @@ def test_a_model_that_cannot_fit_anywhere_names_the_reason() -> None:
 
 def test_qda_default_fits_a_168_feature_table() -> None:
     # 3 classes x 8 runs x 5 windows (40 per class < 168 features), 20 constant columns,
-    # classes 4 apart on the first 10 features: the default (shrinkage) grid fits and separates
+    # classes 4 apart on the first 10 features: seed 001's reg_param grid (svd) fits nowhere,
+    # the fallback (eigen solver, shrinkage grid) fits and separates
     rng = np.random.default_rng(0)
     y = np.repeat(np.array(["a", "b", "c"]), 40)
     x = rng.normal(size=(120, 168))
@@ -181,5 +182,8 @@ def test_qda_default_fits_a_168_feature_table() -> None:
     x[:, 148:] = 1.0
     groups = np.array([f"{c}{i // 5}" for c, i in zip(y, list(range(40)) * 3, strict=True)])
     fit = fit_model(MODELS["qda"], x, y, groups, folds=4, seed=0)
-    assert len(fit.candidates) == 4  # every shrinkage of the grid fits
+    assert len(fit.candidates) == 4  # every shrinkage of the fallback grid fits
     assert fit.cv["mean"] == 1.0
+    assert fit.search["fallback"]["space"]["clf__shrinkage"] == [0.01, 0.1, 0.3, 0.7]
+    assert "not full rank" in fit.search["fallback"]["reason"]
+    assert fit.pipeline.get_params()["clf__solver"] == "eigen"

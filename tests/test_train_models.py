@@ -89,6 +89,9 @@ def test_new_model_trains_saves_and_evaluates(name: str, tmp_path: Path) -> None
     assert code == 0, message
     pipeline, card = load_model(model)  # through the trust list
     assert card["model"] == name
+    again = tmp_path / "again.skops"  # same inputs and seed: same bytes
+    assert invoke("train", features, "-o", again, "--model", name, "--jobs", "1")[0] == 0
+    assert again.read_bytes() == model.read_bytes()
     assert card["probability"]["method"] == ("sigmoid" if name == "ridge" else "native")
     code, stdout, _ = invoke("evaluate", model, features, "--json")
     assert code == 0

@@ -42,10 +42,7 @@ def _lda(seed: int) -> Any:
 def _qda(seed: int) -> Any:
     from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 
-    # eigen solver + shrinkage toward the mean variance: every class covariance is full rank,
-    # even with fewer samples per class than features (168-wide tables) or constant columns;
-    # tol only guards against exact zeros (minmax-scaled FFT bins have tiny variances)
-    return QuadraticDiscriminantAnalysis(solver="eigen", shrinkage=0.1, tol=1e-12)
+    return QuadraticDiscriminantAnalysis()
 
 
 def _logistic(seed: int) -> Any:
@@ -105,7 +102,8 @@ class ModelSpec:
     """One named model: its estimator, an optional feature map, its default grid.
 
     ``grid`` keys are pipeline parameter names (``clf__C``); ``calibrate`` says the
-    estimator has no native probabilities and is wrapped for them after selection.
+    estimator has no native probabilities and is wrapped for them after selection;
+    ``fallback`` is the grid searched instead when no point of the default grid can be fit.
     """
 
     name: str
@@ -114,6 +112,7 @@ class ModelSpec:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     calibrate: bool = False
     feature_map: Callable[[int], Any] | None = None
+    fallback: dict[str, list[Any]] | None = None
 
 
 # grids: LIBSVM's grid.py ranges (log2 C -5..15, log2 gamma 3..-15), as seed 000's grid search
@@ -158,9 +157,18 @@ MODELS: dict[str, ModelSpec] = {
         ModelSpec("lda", "linear discriminant analysis (seeds 001, 002)", _lda),
         ModelSpec(
             "qda",
-            "quadratic discriminant analysis, grid over its covariance shrinkage (seed 001)",
+            "quadratic discriminant analysis, grid over its regularisation (seed 001)",
             _qda,
-            {"clf__shrinkage": [0.01, 0.1, 0.3, 0.7]},
+            {"clf__reg_param": [0.0, 1e-3, 1e-2, 1e-1]},
+            # wide tables (168 features) or classes with fewer samples than features: the
+            # svd solver fits nowhere; eigen + shrinkage toward the mean variance keeps every
+            # class covariance full rank (tol only guards exact zeros: minmax-scaled FFT bins
+            # have tiny variances)
+            fallback={
+                "clf__solver": ["eigen"],
+                "clf__tol": [1e-12],
+                "clf__shrinkage": [0.01, 0.1, 0.3, 0.7],
+            },
         ),
         ModelSpec("logistic", "logistic regression: the LogDA of seed 001", _logistic),
         ModelSpec(

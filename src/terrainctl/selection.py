@@ -293,6 +293,14 @@ def select(
         if scores is not None:
             params = {k: values[a][i] for a, (k, i) in enumerate(zip(keys, p, strict=True))}
             candidates.append(Candidate(params, scores))
+    if not candidates and grid is None and spec.fallback is not None:
+        reason = (failures[-1] if failures else "no grid point").split(". ")[0]
+        again = select(
+            spec, features, y, groups, scaler=scaler, protocol=protocol, folds=folds, seed=seed,
+            grid=spec.fallback, search=search, jobs=jobs, on_candidate=on_candidate,
+        )  # fmt: skip
+        again.search["fallback"] = {"reason": reason, "space": dict(spec.fallback)}
+        return again
     if not candidates:
         msg = (
             f"--model {spec.name} cannot be fit on these features at any grid point "
@@ -432,7 +440,7 @@ def out_of_fold(
         model, _ = final_pipeline(
             spec, params, y[train], groups[train], scaler=scaler, seed=seed, jobs=jobs
         )
-        with _quiet_fit():
+        with _quiet_fit(), _threads():
             model.fit(features[train], y[train])
         columns = np.array([classes.index(str(c)) for c in model.classes_], dtype=np.intp)
         proba[np.ix_(test, columns)] = model.predict_proba(features[test])

@@ -380,6 +380,7 @@ def train(
             "space": _jsonable(grid if grid is not None else spec.grid),
             "search": result.search["search"],
             "n_points": result.search["n_points"],
+            "fallback": _jsonable(result.search.get("fallback")),
             "results": [
                 {"params": _jsonable(c.params), "mean": c.mean, "std": c.std, "per_fold": c.scores}
                 for c in result.candidates

@@ -215,6 +215,12 @@ def train(
         if grid_info.get("n_points", 0) > 1
         else ""
     )
+    if grid_info.get("fallback"):
+        table.add_row(
+            "fallback grid",
+            f"{json.dumps(grid_info['fallback']['space'])}: the default grid fits nowhere "
+            f"({grid_info['fallback']['reason']})",
+        )
     table.add_row(
         "grid",
         f"{len(grid_info['results'])} candidates{searched}; chosen "
