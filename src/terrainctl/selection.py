@@ -402,6 +402,8 @@ def fit_model(
     )
     with _quiet_fit(), _threads():
         final.fit(features, y)
+    if spec.calibrate:
+        final.set_params(clf__n_jobs=None)  # the model file does not depend on --jobs
     return FitResult(
         final,
         classes,
