@@ -169,7 +169,7 @@ def ingest(
         typer.Option(
             "--label-from",
             help="Label from the path under DATASET: {label} one level, {_} any level, "
-            "* within a level, ** any levels; e.g. '{_}/{label}/{_}'.  [default: first level]",
+            "* within a level, ** any levels; e.g. '{_}/{label}/{_}' (default: the first level).",
         ),
     ] = None,
     as_json: Annotated[

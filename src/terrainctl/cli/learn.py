@@ -87,7 +87,7 @@ def train(
     jobs: Annotated[
         int | None,
         typer.Option(
-            "--jobs", help="Fits run in parallel.  [default: all cores]", show_default=False
+            "--jobs", help="Fits run in parallel (default: all cores).", show_default=False
         ),
     ] = None,
     search: Annotated[
