@@ -81,16 +81,21 @@ def _fit_table(tmp_path: Path, **kwargs: Any) -> Path:
     return write_table(tmp_path / "features" / "synthetic.parquet", make_samples(**kwargs))
 
 
+# the tree ensembles' default sizes cost seconds per fit on a shared 2-core VM: smaller here
+SMALL = {"hgb": ["--grid", "max_iter=20"], "extra-trees": ["--grid", "n_estimators=40"]}
+
+
 @pytest.mark.parametrize("name", ["hgb", "extra-trees", "ridge", "qda"])
 def test_new_model_trains_saves_and_evaluates(name: str, tmp_path: Path) -> None:
     features = _fit_table(tmp_path, per_group=8)
     model = tmp_path / "m.skops"
-    code, _, message = invoke("train", features, "-o", model, "--model", name, "--jobs", "2")
+    options = ["--model", name, "--folds", "3", *SMALL.get(name, [])]
+    code, _, message = invoke("train", features, "-o", model, *options, "--jobs", "2")
     assert code == 0, message
     pipeline, card = load_model(model)  # through the trust list
     assert card["model"] == name
     again = tmp_path / "again.skops"  # same inputs and seed: same bytes
-    assert invoke("train", features, "-o", again, "--model", name, "--jobs", "1")[0] == 0
+    assert invoke("train", features, "-o", again, *options, "--jobs", "1")[0] == 0
     assert again.read_bytes() == model.read_bytes()
     assert card["probability"]["method"] == ("sigmoid" if name == "ridge" else "native")
     code, stdout, _ = invoke("evaluate", model, features, "--json")

@@ -97,10 +97,13 @@ class FitResult:
 @contextmanager
 def _quiet_fit() -> Iterator[None]:
     """Silence sklearn's per-fit chatter: a fold missing a class, a collinear QDA, an MLP
-    that stops at max_iter are scored (or fitted) like any other."""
+    that stops at max_iter are scored (or fitted) like any other. OpenMP (HistGradientBoosting)
+    runs on one thread: folds are the parallel unit (``jobs``), and OpenMP threads that wait
+    for a busy core made an hgb fit 5-10x slower on a loaded 2-core machine."""
     from sklearn.exceptions import ConvergenceWarning
+    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]  # sklearn dep
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), threadpool_limits(limits=1, user_api="openmp"):
         warnings.simplefilter("ignore", (ConvergenceWarning, UserWarning, RuntimeWarning))
         yield
 
