@@ -520,7 +520,7 @@ def test_kill_9_then_rerun_resumes(tmp_path: Path) -> None:
     assert rerun.returncode == 0, rerun.stderr
     assert rerun.stderr == f"removed {len(temps)} temporary file(s) a killed run left\n"
     counts = json.loads(rerun.stdout)["counts"]
-    assert counts == {"ingested": 7, "skipped": 3, "failed": 0}
+    assert counts == {"ingested": 7, "unchanged": 3, "failed": 0}
     assert not list(out.rglob(".*.tmp-*"))
     clean = tmp_path / "clean"
     subprocess.run(
