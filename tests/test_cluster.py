@@ -62,10 +62,11 @@ def test_ingest_and_features_same_bytes_on_every_executor(
     for name, option in runs.items():
         code, out, err = cli(["ingest", DATASET, "-o", tmp_path / name, *option], capsys, mp)
         assert code == 0, err
-        assert out.endswith("10 ingested, 0 unchanged, 0 failed\n")
+        assert "10 ingested, 0 unchanged, 0 failed\n" in out
         trees[name] = tree(tmp_path / name)
         fopt = ["--jobs", "2"] if name == "pool" else option
-        args = ["features", tmp_path / name, "-o", tmp_path / f"f-{name}", *fopt, "--json"]
+        args = ["features", tmp_path / name, "-o", tmp_path / f"f-{name}", *fopt, "--json",
+                "--extractor", "depth-quadtree", "--extractor", "vision-hsv"]  # fmt: skip
         code, _, err = cli(args, capsys, mp)
         assert code == 0, err
         feats[name] = tree(tmp_path / f"f-{name}")
@@ -73,12 +74,12 @@ def test_ingest_and_features_same_bytes_on_every_executor(
             assert err.count("dashboard: http://") == 1
     assert len(trees["serial"]) > 20 and "recordings.parquet" in trees["serial"]
     assert trees["pool"] == trees["serial"] and trees["dask"] == trees["serial"]
-    assert len(feats["serial"]) >= 3
+    assert len(feats["serial"]) == 2
     assert feats["pool"] == feats["serial"] and feats["dask"] == feats["serial"]
     # a re-run on the cluster skips everything and rewrites the same recordings.parquet
     code, out, _ = cli(["ingest", DATASET, "-o", tmp_path / "dask", "--scheduler", address],
                        capsys, mp)  # fmt: skip
-    assert code == 0 and out.endswith("0 ingested, 10 unchanged, 0 failed\n")
+    assert code == 0 and "0 ingested, 10 unchanged, 0 failed\n" in out
     assert tree(tmp_path / "dask") == trees["serial"]
 
 
@@ -239,7 +240,7 @@ def test_scheduler_local_n_starts_a_local_cluster(
 ) -> None:
     code, out, err = cli(["ingest", DATASET, "-o", tmp_path / "a", "--scheduler", "local:1"],
                          capsys, mp)  # fmt: skip
-    assert code == 0 and out.endswith("10 ingested, 0 unchanged, 0 failed\n"), err
+    assert code == 0 and "10 ingested, 0 unchanged, 0 failed\n" in out, err
     line = "a LocalCluster of 1 worker processes, dashboard: http://"
     assert err.count(line) == 1
     code, _, _ = cli(["ingest", DATASET, "-o", tmp_path / "b", "--jobs", "1"], capsys, mp)

@@ -310,9 +310,11 @@ def test_raw_dataset_failures_are_reported(
         "error: 1 recording(s) failed to ingest; fix them, or pass --keep-going to go on "
         "without them"
     )
-    code, _, err = cli(["features", dataset_copy, "-o", out, "--keep-going"], capsys, monkeypatch)
+    # vision-hsv: the fixtures' 0.1 s F/T streams hold no whole window (0 samples: an error)
+    keep = ["features", dataset_copy, "-o", out, "--keep-going", "--extractor", "vision-hsv"]
+    code, _, err = cli(keep, capsys, monkeypatch)
     assert code == 0 and err.startswith("skipped sand/raw_ros1.mcap, which failed to ingest: ")
-    meta = pq.read_schema(out / "tactile-stats+fft.parquet").metadata
+    meta = pq.read_schema(out / "vision-hsv.parquet").metadata
     (skipped,) = json.loads(meta[b"terrainctl.skipped_recordings"])
     assert skipped["source"] == "sand/raw_ros1.mcap" and str(bad) in skipped["error"]
     code, _, err = cli(["train", dataset_copy, "-o", tmp_path / "m.skops"], capsys, monkeypatch)
@@ -519,7 +521,7 @@ def test_kill_9_then_rerun_resumes(tmp_path: Path) -> None:
     assert rerun.returncode == 0, rerun.stderr
     assert rerun.stderr == f"removed {len(temps)} temporary file(s) a killed run left\n"
     counts = json.loads(rerun.stdout)["counts"]
-    assert counts == {"ingested": 7, "skipped": 3, "failed": 0}
+    assert counts == {"ingested": 7, "unchanged": 3, "failed": 0}
     assert not list(out.rglob(".*.tmp-*"))
     clean = tmp_path / "clean"
     subprocess.run(

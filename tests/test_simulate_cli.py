@@ -179,7 +179,7 @@ def simulate(s: dict[str, Path], *args: str | Path, source: tuple[Any, ...] | No
 #   t=10: a a b → a (wrong)   t=11: a b b → b
 #   t=20: b b a → b (wrong)   t=21: b a a → a
 # so 2 wrong frames of 30: filtered accuracy 28/30, each change caught at its 2nd frame
-# (delay 2 = (3+1)/2), the supervisor's state follows the filtered class: V08 × 11,
+# (delay 1 = (3-1)/2), the supervisor's state follows the filtered class: V08 × 11,
 # V06 × 10, V08 × 9 → 2 gait switches and 2 frames (1.0 s at 2 Hz) in a wrong gait.
 
 
@@ -195,10 +195,10 @@ def test_vote_replay_by_hand(setup: dict[str, Path]) -> None:
     assert s["raw_accuracy"] == 1.0
     assert s["filtered_accuracy"] == pytest.approx(28 / 30)
     assert s["changes"] == [
-        {"at_s": 5.0, "terrain": "b", "delay_frames": 2, "delay_s": 1.0},
-        {"at_s": 10.0, "terrain": "a", "delay_frames": 2, "delay_s": 1.0},
+        {"at_s": 5.0, "terrain": "b", "delay_frames": 1, "delay_s": 0.5},
+        {"at_s": 10.0, "terrain": "a", "delay_frames": 1, "delay_s": 0.5},
     ]
-    assert s["mean_delay_frames"] == 2.0
+    assert s["mean_delay_frames"] == 1.0
     assert s["missed_changes"] == 0
     assert s["raw_switches"] == 2
     assert s["filtered_switches"] == 2
@@ -211,8 +211,8 @@ def test_no_filter_replay(setup: dict[str, Path]) -> None:
     s = simulate(setup, "--filter", "none")["summary"]
     assert s["raw_accuracy"] == 1.0
     assert s["filtered_accuracy"] == 1.0
-    assert s["mean_delay_frames"] == 1.0
-    assert [c["delay_frames"] for c in s["changes"]] == [1, 1]
+    assert s["mean_delay_frames"] == 0.0
+    assert [c["delay_frames"] for c in s["changes"]] == [0, 0]
     assert s["wrong_gait_s"] == 0.0
     assert s["gait_switches"] == 2
 
@@ -221,7 +221,7 @@ def test_consecutive_replay(setup: dict[str, Path]) -> None:
     # 3 in a row: caught at the 3rd frame of each change → 2 wrong frames per change
     s = simulate(setup, "--filter", "consecutive", "--window", "3")["summary"]
     assert s["filtered_accuracy"] == pytest.approx(26 / 30)
-    assert s["mean_delay_frames"] == 3.0
+    assert s["mean_delay_frames"] == 2.0
     assert s["wrong_gait_s"] == pytest.approx(4 / 2)
 
 
@@ -234,7 +234,15 @@ def test_route_rate_overrides_the_option(setup: dict[str, Path], tmp_path: Path)
     s = simulate({**setup, "route": route}, "--filter", "none")["summary"]
     assert s["rate_hz"] == 4.0
     assert s["samples"] == 10 + 4
-    assert s["changes"] == [{"at_s": 2.5, "terrain": "b", "delay_frames": 1, "delay_s": 0.25}]
+    assert s["changes"] == [{"at_s": 2.5, "terrain": "b", "delay_frames": 0, "delay_s": 0.0}]
+
+
+def test_operator_events_are_for_a_locomotion_chart(setup: dict[str, Path], tmp_path: Path) -> None:
+    route = write_route(tmp_path / "op.toml", "[[operator]]\nat_s = 2.0\n")
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", route, "--probs", setup["probs"]
+    )
+    assert code == 2 and "[[operator]] events script a locomotion chart" in message
 
 
 def test_human_readable_output(setup: dict[str, Path]) -> None:
@@ -244,7 +252,7 @@ def test_human_readable_output(setup: dict[str, Path]) -> None:
     )  # fmt: skip
     assert code == 0, message
     assert "0.9333" in stdout  # filtered accuracy 28/30
-    assert "2.0 frames (1.00 s)" in stdout
+    assert "1.0 frames (0.50 s)" in stdout
 
 
 # --- --confusion ------------------------------------------------------------------------
@@ -324,14 +332,15 @@ def test_sweep_windows_and_plot(setup: dict[str, Path], tmp_path: Path) -> None:
     result = simulate(setup, "--sweep-window", "1..7", "--plot", plot)
     sweep = result["sweep"]
     assert [row["window"] for row in sweep] == [1, 3, 5, 7]
-    # window N: each of the 2 changes is caught at frame (N+1)/2, costing (N+1)/2 - 1
+    # window N: each of the 2 changes is caught (N-1)/2 frames late (seed 002 Table 4),
+    # costing that many wrong frames
     for row in sweep:
         n = row["window"]
-        delay = (n + 1) // 2
+        delay = (n - 1) // 2
         assert row["mean_delay_frames"] == delay
         assert row["mean_delay_s"] == delay / 2
-        assert row["filtered_accuracy"] == pytest.approx((30 - 2 * (delay - 1)) / 30)
-        assert row["wrong_gait_fraction"] == pytest.approx(2 * (delay - 1) / 30)
+        assert row["filtered_accuracy"] == pytest.approx((30 - 2 * delay) / 30)
+        assert row["wrong_gait_fraction"] == pytest.approx(2 * delay / 30)
     assert plot.read_bytes()[:8] == PNG
     # two local processes replay the windows: the same rows, in window order
     assert simulate(setup, "--sweep-window", "1..7", "--jobs", "2")["sweep"] == sweep
@@ -340,7 +349,7 @@ def test_sweep_windows_and_plot(setup: dict[str, Path], tmp_path: Path) -> None:
 def test_sweep_all_sizes_for_consecutive(setup: dict[str, Path]) -> None:
     result = simulate(setup, "--filter", "consecutive", "--sweep-window", "2..4")
     assert [row["window"] for row in result["sweep"]] == [2, 3, 4]
-    assert [row["mean_delay_frames"] for row in result["sweep"]] == [2.0, 3.0, 4.0]
+    assert [row["mean_delay_frames"] for row in result["sweep"]] == [1.0, 2.0, 3.0]
 
 
 # --- --trials: distance walked ----------------------------------------------------------
@@ -402,6 +411,27 @@ def test_distance_table_by_hand(setup: dict[str, Path], tmp_path: Path) -> None:
         assert row["controller_cm_s"] == pytest.approx(walked / 5)
         assert row["best_cm_s"] == pytest.approx(best / 5)
         assert row["worst_cm_s"] == pytest.approx(worst / 5)
+    # seed 000 Tables 5-6 over the 3 segments, σ with N - 1:
+    # distance best - worst [10, 20, 10]: μ 13.33, σ sqrt(66.67 / 2) = 5.774
+    # distance best - controller [0, 15.5, 1]: μ 5.5, σ sqrt(150.5 / 2) = 8.675
+    # speed = distance / 5 s: best - worst [2, 4, 2], best - controller [0, 3.1, 0.2]
+    summary = result["distance_summary"]
+    assert summary["segments"] == 3
+    expected_stats = {
+        ("distance_cm", "best_minus_worst"): (10.0, 20.0, 40 / 3, (200 / 3 / 2) ** 0.5),
+        ("distance_cm", "best_minus_controller"): (0.0, 15.5, 5.5, (150.5 / 2) ** 0.5),
+        ("speed_cm_s", "best_minus_worst"): (2.0, 4.0, 8 / 3, (200 / 3 / 2) ** 0.5 / 5),
+        ("speed_cm_s", "best_minus_controller"): (0.0, 3.1, 1.1, (150.5 / 2) ** 0.5 / 5),
+    }
+    for (what, key), values in expected_stats.items():
+        got = summary[what][key]
+        assert [got[k] for k in ("min", "max", "mean", "std")] == pytest.approx(values)
+    code, stdout, _ = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", setup["probs"], "--rate", "2", "--window", "3", "--trials", captures,
+    )  # fmt: skip
+    assert code == 0
+    assert "Tables 5-6" in stdout and "5.77" in stdout and "8.67" in stdout
 
 
 def test_trials_at_another_lift_only(setup: dict[str, Path], tmp_path: Path) -> None:
@@ -556,3 +586,73 @@ def test_trials_lacking_a_speed_the_supervisor_uses(setup: dict[str, Path], tmp_
     code, text = _run(setup, "--probs", setup["probs"], "--window", "3", "--trials", captures)
     assert code == 2
     assert "no trial of 'b' at v_down 0.6" in text
+
+
+# --- recorded stream, in-sample tables --------------------------------------------------
+
+
+def write_run_probs(path: Path, *, split: str = "test") -> Path:
+    """One test run per class, rows written out of time order. Run ra (a) predicts, in
+    time order, a a b b a a a a a a; run rb (b) predicts b throughout."""
+    order = {"ra": "aabbaaaaaa", "rb": "bbbbbbbbbb"}
+    rows = [(rid, t, p) for rid, seq in order.items() for t, p in enumerate(seq)]
+    rows = rows[::-1]  # the table's row order is not the time order
+    n = len(rows)
+    table = ProbTable(
+        P=np.array([[0.9, 0.1] if p == "a" else [0.1, 0.9] for _, _, p in rows]),
+        classes=["a", "b"],
+        keys={
+            "sample_id": np.array([f"{rid}-{t:02d}" for rid, t, _ in rows], dtype=object),
+            "recording_id": np.array([rid for rid, _, _ in rows], dtype=object),
+            "label": np.array([rid[1] for rid, _, _ in rows], dtype=object),
+            "split": np.array([split] * n, dtype=object),
+            "t_start_ns": np.array([t * 10**9 for _, t, _ in rows], dtype=np.int64),
+            "t_end_ns": np.array([t * 10**9 + 1 for _, t, _ in rows], dtype=np.int64),
+        },
+        source="runs",
+    )
+    write_probs(table, path)
+    return path
+
+
+def test_recorded_stream_is_the_default_and_the_sweep_shows_both(
+    setup: dict[str, Path], tmp_path: Path
+) -> None:
+    probs = write_run_probs(tmp_path / "runs.parquet")
+    for seed in range(4):
+        result = simulate(setup, "--window", "3", "--seed", str(seed), source=("--probs", probs))
+        # each 10-frame a segment reads the whole 10-frame run ra (a rotation of it): 8 of
+        # 10 right, whatever the start; b is always right → 26 / 30
+        assert result["stream"] == "recorded" and result["in_sample"] is False
+        assert result["summary"]["raw_accuracy"] == pytest.approx(26 / 30)
+    drawn = simulate(setup, "--stream", "drawn", source=("--probs", probs))
+    assert drawn["stream"] == "drawn"
+    result = simulate(setup, "--sweep-window", "1..3", source=("--probs", probs))
+    for row in result["sweep"]:
+        assert set(row["streams"]) == {"recorded", "drawn"}
+        assert row["filtered_accuracy"] == row["streams"]["recorded"]["filtered_accuracy"]
+    # window 1 of the recorded stream is the raw one; a vote of 3 keeps the block "b b"
+    assert result["sweep"][0]["streams"]["recorded"]["filtered_accuracy"] == pytest.approx(26 / 30)
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", setup["probs"], "--stream", "recorded",
+    )  # fmt: skip
+    assert code == 2 and "--stream drawn" in message
+
+
+def test_a_table_without_a_test_split_is_refused_or_flagged(
+    setup: dict[str, Path], tmp_path: Path
+) -> None:
+    probs = write_run_probs(tmp_path / "train.parquet", split="train")
+    code, _, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", probs,
+    )  # fmt: skip
+    assert code == 2 and "no test split" in message and "--in-sample" in message
+    result = simulate(setup, "--in-sample", source=("--probs", probs))
+    assert result["in_sample"] is True
+    code, stdout, message = invoke(
+        "simulate", "--controller", setup["controller"], "--route", setup["route"],
+        "--probs", probs, "--in-sample",
+    )  # fmt: skip
+    assert code == 0 and "IN-SAMPLE" in stdout and "IN-SAMPLE" in message

@@ -18,7 +18,7 @@ from terrainctl.calibration import expected_calibration_error
 from terrainctl.errors import ConfigError, DatasetError, ModelError
 from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
-from terrainctl.io.model_store import load_model
+from terrainctl.io.model_store import card_path, load_model, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
 from terrainctl.metrics import GATED, check_gates, compare_baseline, score
 
@@ -149,11 +149,13 @@ def evaluate(
         msg = "several probability tables: combine them with `terrainctl fuse` first"
         raise ConfigError(msg)
     probs, chosen = select_split(probs, split)
+    probs, left_out = _leave_out_dropped(probs, model_path)
     if collapse:
         probs = collapse_classes(probs)
     cycles_left = 0
     if cycles > 1:
         probs, cycles_left = multi_cycle(probs, cycles)
+    n_in_sample = _in_sample(probs, model_path)
     labels = probs.labels()
     if labels is None:
         msg = f"{probs.path}: samples without a label cannot be scored (label them in the manifest)"
@@ -179,6 +181,9 @@ def evaluate(
         "pairing": probs.provenance.get("pairing"),
         "cycles": cycles,
         "cycles_dropped": cycles_left,
+        "dropped_classes": left_out,
+        "in_sample": None if n_in_sample is None else n_in_sample > 0,
+        "n_in_sample": n_in_sample,
     }
     failures = _gate(report, minimums or {})
     report["baseline"] = None
@@ -198,6 +203,35 @@ def evaluate(
         title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
         confusion_png(report["confusion"], probs.classes, plot, title)
     return Evaluation(report, probs, failures)
+
+
+def _leave_out_dropped(probs: ProbTable, model: Path | None) -> tuple[ProbTable, dict[str, int]]:
+    """Rows of the classes the model was trained without (``train --drop-small-classes``,
+    the card's ``training.dropped_classes``) left out, and how many per class."""
+    labels = probs.keys.get("label")
+    if model is None or labels is None:
+        return probs, {}
+    dropped = read_card(card_path(model))["training"].get("dropped_classes") or {}
+    out = {c: int((labels == c).sum()) for c in sorted(dropped) if (labels == c).any()}
+    if not out:
+        return probs, {}
+    rows = ~np.isin(labels.astype(str), list(out))
+    keys = {k: v[rows] for k, v in probs.keys.items()}
+    return ProbTable(
+        probs.P[rows], probs.classes, keys, probs.source, probs.provenance, probs.path
+    ), out
+
+
+def _in_sample(probs: ProbTable, model: Path | None) -> int | None:
+    """How many scored samples come from recordings the model was trained on (the card's
+    ``training.recording_ids``); 0 for out-of-fold probabilities; None when unknown."""
+    if model is None:
+        return 0 if probs.provenance.get("out_of_fold") else None
+    recordings = probs.keys.get("recording_id")
+    if recordings is None:
+        return None
+    trained = read_card(card_path(model))["training"]["recording_ids"]
+    return int(np.isin(recordings.astype(str), np.asarray(trained, dtype=str)).sum())
 
 
 def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:

@@ -230,6 +230,7 @@ def ingest(
     ros_distro: str | None = None,
     progress: IngestProgress | None = None,
     executor: Executor | None = None,
+    label_from: str | None = None,
 ) -> IngestSummary:
     """Ingest every recording of ``dataset`` into ``captures``; see the module docstring.
 
@@ -237,7 +238,7 @@ def ingest(
     listed in the summary (and ``recordings.parquet``) instead. ``executor`` (default:
     this process) runs the recordings; the result is the same whichever runs them.
     """
-    specs = discover(dataset)
+    specs = discover(dataset, label_from)  # label_from: io.dataset.LabelPattern
     root = dataset if dataset.is_dir() else dataset.parent
     config = load_config(root, topic_overrides, ros_distro)
     with output_lock(captures):

@@ -1,8 +1,8 @@
 """The classifiers ``terrainctl train`` fits: scikit-learn pipelines and their grids.
 
 Every model is a :class:`~sklearn.pipeline.Pipeline` ``scale → [map →] clf`` whose last step
-has ``predict_proba`` (fusion needs probabilities). SVMs select their hyper-parameters on
-the plain SVM's decisions; the saved model wraps the chosen SVM in
+has ``predict_proba`` (fusion needs probabilities). SVMs and ridge select their
+hyper-parameters on the plain decisions; the saved model wraps the chosen estimator in
 :class:`~sklearn.calibration.CalibratedClassifierCV` (sigmoid, grouped inner folds,
 ``ensemble=False``), so its probabilities are Platt-calibrated on held-out groups.
 
@@ -51,13 +51,52 @@ def _logistic(seed: int) -> Any:
     return LogisticRegression(max_iter=5000, random_state=seed)
 
 
+def _ridge(seed: int) -> Any:
+    from sklearn.linear_model import RidgeClassifier
+
+    return RidgeClassifier()
+
+
+def _hgb(seed: int) -> Any:
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    # 63 bins and small trees: ~4x faster than the defaults on 2.7k x 200, same accuracy
+    return HistGradientBoostingClassifier(max_bins=63, random_state=seed)
+
+
+def _extra_trees(seed: int) -> Any:
+    from sklearn.ensemble import ExtraTreesClassifier
+
+    return ExtraTreesClassifier(n_estimators=300, random_state=seed)
+
+
 def _mlp(hidden: int) -> Callable[[int], Any]:
+    """Seed 001's ANN: log-sigmoid hidden units, gradient descent with (classical) momentum
+    and an adaptive learning rate (Matlab's traingdx, 1000 epochs; scikit-learn's ``adaptive``
+    divides the rate by 5 when two epochs fail to lower the loss, from 0.01)."""
+
     def make(seed: int) -> Any:
         from sklearn.neural_network import MLPClassifier
 
-        return MLPClassifier(hidden_layer_sizes=(hidden,), max_iter=3000, random_state=seed)
+        return MLPClassifier(
+            hidden_layer_sizes=(hidden,),
+            activation="logistic",
+            solver="sgd",
+            momentum=0.9,
+            nesterovs_momentum=False,
+            learning_rate="adaptive",
+            learning_rate_init=0.01,
+            max_iter=1000,  # traingdx's default epochs
+            random_state=seed,
+        )
 
     return make
+
+
+def _mlp_adam(seed: int) -> Any:
+    from sklearn.neural_network import MLPClassifier
+
+    return MLPClassifier(hidden_layer_sizes=(15,), max_iter=3000, random_state=seed)
 
 
 def _hmm_meta(seed: int) -> Any:
@@ -83,7 +122,8 @@ class ModelSpec:
     """One named model: its estimator, an optional feature map, its default grid.
 
     ``grid`` keys are pipeline parameter names (``clf__C``); ``calibrate`` says the
-    estimator has no native probabilities and is wrapped for them after selection.
+    estimator has no native probabilities and is wrapped for them after selection;
+    ``fallback`` is the grid searched instead when no point of the default grid can be fit.
     """
 
     name: str
@@ -92,6 +132,7 @@ class ModelSpec:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     calibrate: bool = False
     feature_map: Callable[[int], Any] | None = None
+    fallback: dict[str, list[Any]] | None = None
 
 
 # grids: LIBSVM's grid.py ranges (log2 C -5..15, log2 gamma 3..-15), as seed 000's grid search
@@ -139,10 +180,39 @@ MODELS: dict[str, ModelSpec] = {
             "quadratic discriminant analysis, grid over its regularisation (seed 001)",
             _qda,
             {"clf__reg_param": [0.0, 1e-3, 1e-2, 1e-1]},
+            # wide tables (168 features) or classes with fewer samples than features: the
+            # svd solver fits nowhere; eigen + shrinkage toward the mean variance keeps every
+            # class covariance full rank (tol only guards exact zeros: minmax-scaled FFT bins
+            # have tiny variances)
+            fallback={
+                "clf__solver": ["eigen"],
+                "clf__tol": [1e-12],
+                "clf__shrinkage": [0.01, 0.1, 0.3, 0.7],
+            },
         ),
         ModelSpec("logistic", "logistic regression: the LogDA of seed 001", _logistic),
-        ModelSpec("mlp-10", "neural network, one hidden layer of 10 units (seed 001)", _mlp(10)),
-        ModelSpec("mlp-15", "neural network, one hidden layer of 15 units (seed 001)", _mlp(15)),
+        ModelSpec(
+            "ridge",
+            "ridge classifier (MiniRocket's), grid over alpha, sigmoid-calibrated",
+            _ridge,
+            {"clf__alpha": [float(10.0**e) for e in range(-3, 4)]},
+            calibrate=True,
+        ),
+        ModelSpec(
+            "hgb",
+            "histogram gradient boosting, grid over the leaves per tree",
+            _hgb,
+            {"clf__max_leaf_nodes": [7, 15]},
+        ),
+        ModelSpec(
+            "extra-trees",
+            "extremely randomised trees (300), grid over the features tried per split",
+            _extra_trees,
+            {"clf__max_features": ["sqrt", 0.3]},
+        ),
+        ModelSpec("mlp-10", "seed 001's ANN: 10 log-sigmoid units, SGD + momentum", _mlp(10)),
+        ModelSpec("mlp-15", "seed 001's ANN: 15 log-sigmoid units, SGD + momentum", _mlp(15)),
+        ModelSpec("mlp-adam", "neural network, 15 ReLU units, Adam (a modern variant)", _mlp_adam),
         ModelSpec(
             "hmm-meta",
             "segment QDAs + one HMM per class over their decisions (seed 001; bounce fft_seg)",
@@ -152,10 +222,14 @@ MODELS: dict[str, ModelSpec] = {
 }
 
 
+# what `train --model auto` cross-validates (same grouped folds) before keeping the best
+AUTO_PORTFOLIO = ("svm-rbf", "hgb", "extra-trees", "logistic", "ridge")
+
+
 def model_spec(name: str) -> ModelSpec:
     """The spec of a model name, or a ConfigError listing the names."""
     if name not in MODELS:
-        msg = f"--model {name!r}: unknown (available: {', '.join(MODELS)})"
+        msg = f"--model {name!r}: unknown (available: {', '.join(MODELS)}, auto)"
         raise ConfigError(msg)
     return MODELS[name]
 

@@ -15,6 +15,7 @@ Every path and message is printed literally (rich markup escaped), one line per 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -41,8 +42,15 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+# piped or redirected (not a terminal, no COLUMNS): a wide fixed layout instead of rich's
+# 80 columns, so scripts and CI logs get one table row per line
+PIPED_WIDTH = 200
 out = Console()
+if not out.is_terminal and "COLUMNS" not in os.environ:
+    out = Console(width=PIPED_WIDTH)
 err = Console(stderr=True)
+# the CLI's word for a recording whose content is unchanged since the last ingest
+_STATUS = {"skipped": "unchanged"}
 
 
 def _version(value: bool) -> None:
@@ -109,6 +117,7 @@ def _summary_table(summary: Any) -> Table:
     table.add_column("span", justify="right")
     for row in summary.recordings:
         status = summary.status.get(row["recording_id"], "failed")
+        status = _STATUS.get(status, status)
         tables = " ".join(f"{m}:{n}" for m, n in (row["tables"] or []))
         span = f"{row['duration_s']:.1f}s" if row["duration_s"] is not None else ""
         table.add_row(
@@ -119,23 +128,44 @@ def _summary_table(summary: Any) -> Table:
             str(row["n_messages"]),
             tables or "-",
             span,
-            style={"failed": "red", "skipped": "dim"}.get(status, ""),
+            style={"failed": "red", "unchanged": "dim"}.get(status, ""),
         )
     return table
+
+
+def _counts(summary: Any) -> dict[str, int]:
+    """Recordings per status, in the CLI's words (ingested, unchanged, failed)."""
+    return {_STATUS.get(k, k): n for k, n in summary.counts().items()}
+
+
+def _label_counts(summary: Any) -> tuple[dict[str, int], int]:
+    """Recordings per label found (failed ones included), and how many have no label."""
+    found: dict[str, int] = {}
+    for row in summary.recordings:
+        if row["label"]:
+            found[row["label"]] = found.get(row["label"], 0) + 1
+    return dict(sorted(found.items())), sum(1 for r in summary.recordings if not r["label"])
 
 
 def _json_summary(summary: Any) -> dict[str, Any]:
     recordings = []
     for row in summary.recordings:
+        status = summary.status.get(row["recording_id"])
         recordings.append(
             row
             | {
-                "status": summary.status.get(row["recording_id"]),
+                "status": _STATUS.get(status, status),
                 "tables": dict(row["tables"] or []),
                 "params": json.loads(row["params"] or "{}"),
             }
         )
-    return {"captures": str(summary.captures), "counts": summary.counts(), "recordings": recordings}
+    return {
+        "captures": str(summary.captures),
+        "counts": _counts(summary),
+        "labels": _label_counts(summary)[0],
+        "unlabelled": _label_counts(summary)[1],
+        "recordings": recordings,
+    }
 
 
 @app.command()
@@ -162,6 +192,14 @@ def ingest(
         typer.Option(
             "--ros-distro",
             help="ROS 2 typestore for files that store no message definitions [default: humble].",
+        ),
+    ] = None,
+    label_from: Annotated[
+        str | None,
+        typer.Option(
+            "--label-from",
+            help="Label from the path under DATASET: {label} one level, {_} any level, "
+            "* within a level, ** any levels; e.g. '{_}/{label}/{_}' (default: the first level).",
         ),
     ] = None,
     jobs: Annotated[
@@ -191,14 +229,19 @@ def ingest(
     ):
         summary = run_ingest(
             dataset, output, topic_overrides=overrides, keep_going=keep_going, force=force,
-            ros_distro=ros_distro, progress=_RichProgress(bars), executor=executor,
+            ros_distro=ros_distro, progress=_RichProgress(bars), label_from=label_from,
+            executor=executor,
         )  # fmt: skip
     if as_json:
         sys.stdout.write(json.dumps(_json_summary(summary), indent=2, sort_keys=True) + "\n")
     else:
         out.print(_summary_table(summary))
-        n = summary.counts()
-        out.print(f"{n['ingested']} ingested, {n['skipped']} unchanged, {n['failed']} failed")
+        n = _counts(summary)
+        out.print(f"{n['ingested']} ingested, {n['unchanged']} unchanged, {n['failed']} failed")
+        found, unlabelled = _label_counts(summary)
+        labels = ", ".join(f"{k} {v}" for k, v in found.items()) or "none"
+        missing = f"; {unlabelled} without a label" if unlabelled else ""
+        out.print(f"labels (recordings): {escape(labels)}{missing}", highlight=False)
     if summary.stale_removed:
         err.print(f"removed {summary.stale_removed} temporary file(s) a killed run left")
     for row in summary.failed:
@@ -234,6 +277,16 @@ def synth_dataset(
     fmt: Annotated[
         str, typer.Option("--format", help="mcap (ROS2), db3 (rosbag2 sqlite3) or bag1.")
     ] = "mcap",
+    cycles_per_run: Annotated[
+        int | None,
+        typer.Option(
+            "--cycles-per-run", help="bounce5: gait cycles per run (default: the scale's)."
+        ),
+    ] = None,
+    runs: Annotated[
+        int | None,
+        typer.Option("--runs", help="bounce5: runs per terrain and gait (default: the scale's)."),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -250,6 +303,7 @@ def synth_dataset(
         summary = run_synth(
             out_dir, preset=preset, seed=seed, scale=scale, fmt=fmt,
             on_recording=lambda rec, path: bars.advance(task),
+            cycles_per_run=cycles_per_run, runs=runs,
         )  # fmt: skip
     if as_json:
         doc = {"out": str(out_dir), "preset": preset, "seed": seed, "scale": scale,
@@ -285,6 +339,22 @@ def features(
         list[str] | None,
         typer.Option("--extractor", help="Extractor to run (repeatable; default: by modality)."),
     ] = None,
+    modality: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--modality",
+            help="Signal to read: ft, imu or joints (repeatable or comma list); tables "
+            "<extractor>@<modality>.parquet.",
+        ),
+    ] = None,
+    window: Annotated[
+        float | None,
+        typer.Option("--window", help="Cut signals into windows of SECONDS (native rate).", min=0),
+    ] = None,
+    hop: Annotated[
+        float | None,
+        typer.Option("--hop", help="Seconds between window starts (default: --window).", min=0),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="features.toml with per-extractor parameters.")
     ] = None,
@@ -301,13 +371,17 @@ def features(
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
 ) -> None:
-    """Compute the papers' features: one Parquet table per extractor, one row per sample.
+    """Compute features: one Parquet table per extractor (and modality), one row per sample.
 
-    Without --extractor, each capture modality gets its paper's extractor (ft:
-    tactile-stats+fft, depth: depth-quadtree, ...). See README for every extractor.
+    Without --extractor, each capture modality gets its default extractor (ft:
+    tactile-stats+fft, imu / joints: signal-window, depth: depth-quadtree, ...). See README
+    for every extractor.
     """
     from terrainctl.featurize import ensure_captures, extract_features, load_params
 
+    if (window is not None and window <= 0) or (hop is not None and hop <= 0):
+        raise typer.BadParameter("--window and --hop must be positive seconds")
+    modalities = [m.strip() for m in ",".join(modality or []).split(",") if m.strip()] or None
     params = load_params(config)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())  # fmt: skip
@@ -322,8 +396,9 @@ def features(
             bars.update(task, description=f"{name} over {n} recordings", total=n, completed=0)
 
         summaries = extract_features(
-            captures, output, extractors=extractor, params=params, on_extractor=show,
-            executor=executor, on_recording=lambda: bars.advance(task),
+            captures, output, extractors=extractor, params=params, modalities=modalities,
+            window_s=window, hop_s=hop, on_extractor=show, executor=executor,
+            on_recording=lambda: bars.advance(task),
         )  # fmt: skip
     if summaries:
         report_skipped(summaries[0].skipped)

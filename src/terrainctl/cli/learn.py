@@ -50,7 +50,12 @@ def train(
         ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.skops).")],
-    model: Annotated[str, typer.Option("--model", help="Model name (see README).")] = "svm-rbf",
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model", help="Model name (see README), or auto: the best of a grouped-CV portfolio."
+        ),
+    ] = "svm-rbf",
     extractor: Annotated[
         list[str] | None,
         typer.Option(
@@ -80,7 +85,31 @@ def train(
         bool,
         typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
     ] = False,
-    jobs: Annotated[int, typer.Option("--jobs", help="Folds fitted in parallel.")] = 1,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs", help="Fits run in parallel (default: all cores).", show_default=False
+        ),
+    ] = None,
+    search: Annotated[
+        str,
+        typer.Option(
+            "--search", help="fast (coarse-to-fine over the grid) or full (every grid point)."
+        ),
+    ] = "fast",
+    oof_probs: Annotated[
+        Path | None,
+        typer.Option(
+            "--oof-probs", help="Write the chosen model's out-of-fold probabilities (for fuse)."
+        ),
+    ] = None,
+    drop_small_classes: Annotated[
+        bool,
+        typer.Option(
+            "--drop-small-classes",
+            help="Leave out classes with one group (run), which grouped CV cannot score.",
+        ),
+    ] = False,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -117,6 +146,8 @@ def train(
     The final model is fit on the train split (when the table has one), cross-validated
     with folds grouped by run so that windows of one run never sit on both sides.
     """
+    import os
+
     from terrainctl.execution import joblib_on
     from terrainctl.training import train as run_train
 
@@ -129,9 +160,12 @@ def train(
         MofNCompleteColumn(),
         TimeElapsedColumn(),
     )
+    if jobs is not None and jobs < 1:
+        msg = f"--jobs {jobs}: give 1 or more (default: all {os.cpu_count()} cores)"
+        raise ConfigError(msg)
     with (
         executor_for(1, scheduler) as executor,
-        joblib_on(executor, jobs) as n_jobs,
+        joblib_on(executor, jobs or os.cpu_count() or 1) as n_jobs,
         Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
     ):
         task = bars.add_task(f"{model} grid", total=None)
@@ -147,6 +181,10 @@ def train(
             grid=parse_grid(grid),
             leakage_audit=leakage_audit,
             jobs=n_jobs,
+            search=search,
+            oof_probs=oof_probs,
+            drop_small=drop_small_classes,
+            on_model=lambda name: bars.update(task, description=f"auto: {name}", completed=0),
             on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
             repeat=repeat,
             test_size=test_size,
@@ -171,6 +209,13 @@ def train(
     table.add_column("what")
     table.add_column("value", overflow="fold")
     training = card["training"]
+    if training.get("dropped_classes"):
+        dropped = training["dropped_classes"]
+        table.add_row(
+            "dropped classes",
+            f"{len(dropped)} with one group: "
+            + ", ".join(f"{c} ({n} rows)" for c, n in dropped.items()),
+        )
     table.add_row(
         "samples",
         f"{training['n_samples']} ({training['fit_on']}), "
@@ -181,9 +226,31 @@ def train(
         f"{len(card['features']['names'])} from "
         + " + ".join(t["extractor"] for t in card["features"]["tables"]),
     )
+    if card.get("auto"):
+        for row in card["auto"]["candidates"]:
+            mark = " ← chosen" if row["model"] == card["auto"]["chosen"] else ""
+            table.add_row(
+                f"auto: {row['model']}",
+                row["error"]
+                if "error" in row
+                else f"CV {row['mean']:.4f} ± {row['std']:.4f}, {row['n_candidates']} "
+                f"candidates, {row['time_s']:.1f} s{mark}",
+            )
+    grid_info = card["grid"]
+    searched = (
+        f" ({grid_info['search']} search of {grid_info['n_points']})"
+        if grid_info.get("n_points", 0) > 1
+        else ""
+    )
+    if grid_info.get("fallback"):
+        table.add_row(
+            "fallback grid",
+            f"{json.dumps(grid_info['fallback']['space'])}: the default grid fits nowhere "
+            f"({grid_info['fallback']['reason']})",
+        )
     table.add_row(
         "grid",
-        f"{len(card['grid']['results'])} candidates; chosen "
+        f"{len(grid_info['results'])} candidates{searched}; chosen "
         + (json.dumps(card["params"]) if card["params"] else "defaults"),
     )
     cvs = card["cv"]
@@ -219,6 +286,13 @@ def train(
             f"{r['repeats']} {r['protocol']} splits",
             f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}{multi}; {rates}",
         )
+    if card.get("out_of_fold"):
+        o = card["out_of_fold"]
+        table.add_row(
+            "out-of-fold probs",
+            f"{o['path']} ({o['n_samples']} rows, {o['protocol']} {o['n_folds']} folds, "
+            f"accuracy {o['accuracy']:.4f})",
+        )
     table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
     table.add_row("card", escape(str(summary.card_path)))
     out.print(table)
@@ -227,7 +301,10 @@ def train(
 def confusion_table(report: dict[str, Any]) -> Table:
     """The confusion matrix, true classes down (numbered), predicted classes across."""
     classes = report["classes"]
-    table = Table(title="confusion (rows true, columns predicted)", title_justify="left")
+    title = "confusion (rows true, columns predicted)"
+    if report.get("in_sample"):
+        title += " · IN-SAMPLE (trained on these recordings)"
+    table = Table(title=title, title_justify="left")
     table.add_column("true class")
     for k in range(len(classes)):
         table.add_column(str(k + 1), justify="right")
@@ -330,6 +407,15 @@ def evaluate(
             f"ECE {report['ece']:.4f}",
             highlight=False,
         )
+        if report.get("dropped_classes"):
+            left = ", ".join(f"{c} ({n})" for c, n in report["dropped_classes"].items())
+            out.print(f"left out (the model was trained without them): {left}", highlight=False)
+        if report.get("in_sample"):
+            out.print(
+                f"[yellow]in-sample: {report['n_in_sample']} of {report['n_samples']} samples "
+                "come from recordings the model was trained on (its card's "
+                "training.recording_ids); not a held-out score[/yellow]"
+            )
         if report["absent"]:
             out.print(
                 f"no test samples of: {', '.join(report['absent'])} (left out of macro averages)"
