@@ -87,24 +87,30 @@ def write_ft(final: Path, seed: int) -> None:
 
 
 def write_depth(final: Path, seed: int, frames: int) -> None:
-    """``frames`` 320x240 16UC1 depth images (a tilted ground with noise) at 30 Hz."""
+    """``frames`` 320x240 16UC1 depth images (a tilted ground with noise) and their
+    confidence maps (same stamps) at 30 Hz."""
     rng = np.random.default_rng(seed)
     rows = np.arange(240, dtype=np.float64)[:, None] * np.ones((1, 320))
     types = STORE.types
     header, stamp_t = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
     bagdir = final.with_suffix("")
     with Writer(bagdir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/camera/depth/image", IMAGE_TYPE, typestore=STORE)
+        conn = writer.add_connection("/depth/image", IMAGE_TYPE, typestore=STORE)
+        conf = writer.add_connection("/depth/confidence", IMAGE_TYPE, typestore=STORE)
         for i in range(frames):
             ns = T0_NS + round(i * 1e9 / 30.0)
             depth = 500.0 + 2500.0 * (1.0 - rows / 239.0) ** 1.5
             depth *= 1.0 + rng.normal(0.0, 0.004 * (1 + seed % 5), depth.shape)
-            data = np.rint(depth).astype("<u2").view(np.uint8).ravel()
-            msg = types[IMAGE_TYPE](
-                header=header(stamp=stamp_t(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="d"),
-                height=240, width=320, encoding="16UC1", is_bigendian=0, step=640, data=data,
-            )  # fmt: skip
-            writer.write(conn, ns + 1_000_000, STORE.serialize_cdr(msg, IMAGE_TYPE))
+            confidence = np.clip(1800.0 * (600.0 / depth) ** 2, 1.0, 4095.0)
+            for connection, pixels, lag in ((conn, depth, 1_000_000),
+                                            (conf, confidence, 2_000_000)):  # fmt: skip
+                data = np.rint(pixels).astype("<u2").view(np.uint8).ravel()
+                msg = types[IMAGE_TYPE](
+                    header=header(stamp=stamp_t(sec=ns // 10**9, nanosec=ns % 10**9),
+                                  frame_id="d"),
+                    height=240, width=320, encoding="16UC1", is_bigendian=0, step=640, data=data,
+                )  # fmt: skip
+                writer.write(connection, ns + lag, STORE.serialize_cdr(msg, IMAGE_TYPE))
     _move_storage(bagdir, final)
 
 
@@ -310,7 +316,7 @@ def main() -> int:
         args.recordings, args.repeat, args.depth, args.samples = 100, 1, 2, 2_000
     print(f"start: {load()}", flush=True)
     ft = dataset(f"scale_{args.recordings}", args.recordings, write_ft)
-    depth = dataset(f"scale_depth_{args.depth}", args.depth,
+    depth = dataset(f"scale_depth2_{args.depth}", args.depth,
                     lambda p, k: write_depth(p, k, 150))  # fmt: skip
     doc: dict[str, Any] = {"recordings": args.recordings, "repeat": args.repeat,
                            "cores": os.cpu_count(), "stages": []}  # fmt: skip
