@@ -7,6 +7,7 @@ import pytest
 
 from terrainctl.features.depth import (
     confidence_filter,
+    confidence_filter_frames,
     quadtree_features,
     quadtree_names,
     region_count,
@@ -71,3 +72,37 @@ def test_zero_confidence_neighbourhood_is_zero_and_counted() -> None:
     assert np.isfinite(out).all()
     assert out[0, 0] == pytest.approx(2.0) and out[4, 4] == 0.0
     assert empty == 25 - 4  # only the 2x2 corner sees pixel (0, 0)
+
+
+def _one_shot_cells(x: np.ndarray, g: int) -> tuple[np.ndarray, ...]:
+    """The previous even-size cells (all frames in one reshape), kept to hold the bits."""
+    f, h, w = x.shape
+    blocks = x.reshape(f, g, h // g, w)
+    mins = blocks.min(axis=2).reshape(f, g, g, w // g).min(axis=3)
+    maxs = blocks.max(axis=2).reshape(f, g, g, w // g).max(axis=3)
+    sums = blocks.sum(axis=2, dtype=np.float64).reshape(f, g, g, w // g).sum(axis=3)
+    n = np.full((g, g), (h // g) * (w // g), dtype=np.float64)
+    mean = sums / n
+    centred = blocks.reshape(f, g, h // g, g, w // g) - mean.astype(np.float32)[:, :, None, :, None]
+    m2 = (centred * centred).reshape(f, g, h // g, w).sum(axis=2, dtype=np.float64)
+    m2 = m2.reshape(f, g, g, w // g).sum(axis=3)
+    return n, mean, m2, mins.astype(np.float64), maxs.astype(np.float64)
+
+
+@pytest.mark.parametrize("n_frames", [1, 8, 9, 17])
+def test_chunked_cells_and_reused_filter_buffers_keep_the_bits(n_frames: int) -> None:
+    from terrainctl.features import depth
+
+    rng = np.random.default_rng(n_frames)
+    d = rng.uniform(0.3, 3.0, (n_frames, 240, 320)).astype(np.float32)
+    c = rng.uniform(0.0, 1000.0, d.shape).astype(np.float32)
+    d[0, 5:9, 5:9] = np.nan
+    c[-1, 100:110, 100:110] = 0.0
+    filtered, empty = confidence_filter_frames(d, c)
+    for k in range(n_frames):  # the stack gives each frame's own filter, bit for bit
+        one, count = confidence_filter(d[k], c[k])
+        assert np.array_equal(one, filtered[k]) and count == empty[k]
+    for g in (4, 16):
+        got = depth._cells(filtered, g)
+        want = _one_shot_cells(filtered, g)
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))

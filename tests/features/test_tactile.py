@@ -59,3 +59,32 @@ def test_names_and_too_short_windows() -> None:
     assert fft_names(["fx"], 3) == ["fx_fft01", "fx_fft02", "fx_fft03"]
     with pytest.raises(ValueError, match="too short"):
         tactile_fft(np.zeros((1, 6, 40)))
+
+
+def _whole_batch_reference(x: np.ndarray, bins: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """The previous one-pass implementation (all windows at once), kept to hold the bits."""
+    d = x - x.mean(axis=2, keepdims=True)
+    d2 = d * d
+    m2 = d2.mean(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.stack(
+            [m2, (d2 * d).mean(axis=2) / m2**1.5, (d2 * d2).mean(axis=2) / (m2 * m2) - 3.0,
+             (d2 * d2 * d).mean(axis=2)], axis=2,
+        ).reshape(len(x), -1)  # fmt: skip
+    s[~np.all(m2 > 0, axis=1)] = 0.0
+    f = np.abs(np.fft.rfft(x, axis=2))[:, :, 1 : bins + 1].reshape(len(x), -1)
+    return s, f
+
+
+@pytest.mark.parametrize("n_windows", [1, 53, 54, 55, 200])
+def test_cache_sized_blocks_give_the_whole_batch_bits(n_windows: int) -> None:
+    # 6x400 float64 windows come in blocks of 54: batches below, at and across block edges
+    rng = np.random.default_rng(n_windows)
+    x = rng.gamma(2.0, size=(n_windows, 6, 400)) * 7.0 - 3.0
+    x[0, 2] = 1.5  # a constant channel: invalid, zeros
+    stats_ref, fft_ref = _whole_batch_reference(x)
+    feats, valid = tactile_stats(x)
+    assert np.array_equal(feats, stats_ref) and not valid[0]
+    assert np.array_equal(tactile_fft(x), fft_ref)
+    x32 = x.astype(np.float32)  # converted block by block, same as converting first
+    assert np.array_equal(tactile_stats(x32)[0], _whole_batch_reference(x32.astype(np.float64))[0])

@@ -50,14 +50,17 @@ def confidence_filter_frames(
     out = np.empty(d.shape, dtype=np.float32)
     counts = np.zeros(len(d), dtype=np.int64)
     border = cv2.BORDER_CONSTANT  # pixels outside the image contribute nothing
+    # one frame's three scratch buffers, reused: a fresh 300 KB array per step costs page faults
+    prod, num, den = (np.empty(d.shape[1:], dtype=np.float32) for _ in range(3))
     for k in range(len(d)):
         dk, ck = d[k], c[k]
         bad = ~np.isfinite(dk)
         if bad.any():  # NaN depth counts as confidence 0
             dk = np.where(bad, np.float32(0), dk)
             ck = np.where(bad, np.float32(0), ck)
-        num = cv2.boxFilter(dk * ck, -1, (3, 3), normalize=False, borderType=border)
-        den = cv2.boxFilter(ck, -1, (3, 3), normalize=False, borderType=border)
+        np.multiply(dk, ck, out=prod)
+        cv2.boxFilter(prod, -1, (3, 3), dst=num, normalize=False, borderType=border)
+        cv2.boxFilter(ck, -1, (3, 3), dst=den, normalize=False, borderType=border)
         empty = den <= 0
         if empty.any():
             den[empty] = 1.0
@@ -78,26 +81,9 @@ def _edges(size: int, parts: int) -> NDArray[np.intp]:
 
 def _cells(x: NDArray[np.float32], g: int) -> tuple[NDArray[np.float64], ...]:
     """Per finest cell (F, g, g): count, mean, M2 (sum of squared deviations), min, max."""
-    f, h, w = x.shape
+    _, h, w = x.shape
     if h % g == 0 and w % g == 0:
-        # rows first: reducing a middle axis is an element-wise pass over whole rows
-        blocks = x.reshape(f, g, h // g, w)
-        mins = blocks.min(axis=2).reshape(f, g, g, w // g).min(axis=3)
-        maxs = blocks.max(axis=2).reshape(f, g, g, w // g).max(axis=3)
-        sums = blocks.sum(axis=2, dtype=np.float64).reshape(f, g, g, w // g).sum(axis=3)
-        n = np.full((g, g), (h // g) * (w // g), dtype=np.float64)
-        mean = sums / n
-        centred = (
-            blocks.reshape(f, g, h // g, g, w // g) - mean.astype(np.float32)[:, :, None, :, None]
-        )
-        np.multiply(centred, centred, out=centred)
-        m2 = (
-            centred.reshape(f, g, h // g, w)
-            .sum(axis=2, dtype=np.float64)
-            .reshape(f, g, g, w // g)
-            .sum(axis=3)
-        )
-        return n, mean, m2, mins.astype(np.float64), maxs.astype(np.float64)
+        return _cells_even(x, g)
     rows, cols = _edges(h, g), _edges(w, g)
     rsize, csize = np.diff(np.append(rows, h)), np.diff(np.append(cols, w))
 
@@ -112,6 +98,35 @@ def _cells(x: NDArray[np.float32], g: int) -> tuple[NDArray[np.float64], ...]:
     full = np.repeat(np.repeat(mean, rsize, axis=1), csize, axis=2)
     m2 = reduce(np.add, (x - full) ** 2)
     return n, mean, m2, reduce(np.minimum, x), reduce(np.maximum, x)
+
+
+CELL_FRAMES = 8  # frames reduced at once: their buffers (~2.5 MB at 320×240) stay in cache
+
+
+def _cells_even(x: NDArray[np.float32], g: int) -> tuple[NDArray[np.float64], ...]:
+    """:func:`_cells` when g divides H and W: reshapes only, :data:`CELL_FRAMES` at a time.
+
+    Rows first (reducing a middle axis is an element-wise pass over whole rows), then the
+    g cells of each row band; the centred squares go through one reused float32 buffer.
+    """
+    f, h, w = x.shape
+    rh, cw = h // g, w // g
+    n = np.full((g, g), rh * cw, dtype=np.float64)
+    mean, m2, mins, maxs = (np.empty((f, g, g), dtype=np.float64) for _ in range(4))
+    centred = np.empty((min(CELL_FRAMES, f), g, rh, w), dtype=np.float32)
+    for k in range(0, f, CELL_FRAMES):
+        rows = slice(k, k + CELL_FRAMES)
+        blocks = x[rows].reshape(-1, g, rh, w)
+        m = len(blocks)
+        mins[rows] = blocks.min(axis=2).reshape(m, g, g, cw).min(axis=3)
+        maxs[rows] = blocks.max(axis=2).reshape(m, g, g, cw).max(axis=3)
+        mean[rows] = blocks.sum(axis=2, dtype=np.float64).reshape(m, g, g, cw).sum(axis=3) / n
+        c = centred[:m]
+        cell_mean = np.repeat(mean[rows].astype(np.float32), cw, axis=2)  # (m, g, W)
+        np.subtract(blocks, cell_mean[:, :, None, :], out=c)
+        np.multiply(c, c, out=c)
+        m2[rows] = c.sum(axis=2, dtype=np.float64).reshape(m, g, g, cw).sum(axis=3)
+    return n, mean, m2, mins, maxs
 
 
 def quadtree_features(frames: NDArray[np.floating], *, level: int) -> NDArray[np.float64]:

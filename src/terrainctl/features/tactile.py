@@ -12,14 +12,19 @@ it invalid (the caller drops and counts it) instead of returning NaN.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 from numpy.typing import NDArray
 
 STATS = ("var", "skew", "kurt", "m5")
 
 
-def _check(windows: NDArray[np.float64], min_samples: int) -> NDArray[np.float64]:
-    x = np.asarray(windows, dtype=np.float64)
+BLOCK_BYTES = 1 << 20  # float64 bytes of windows processed at once: the block stays in cache
+
+
+def _check(windows: NDArray[np.floating], min_samples: int) -> NDArray[np.floating]:
+    x = np.asarray(windows)
     if x.ndim != 3:
         msg = f"windows must have shape (W, C, N), got {x.shape}"
         raise ValueError(msg)
@@ -29,18 +34,42 @@ def _check(windows: NDArray[np.float64], min_samples: int) -> NDArray[np.float64
     return x
 
 
+def _blocks(x: NDArray[np.floating]) -> Iterator[tuple[slice, NDArray[np.float64]]]:
+    """(rows, float64 block) of about :data:`BLOCK_BYTES`, whatever the caller's batch size.
+
+    Every feature is computed per window along its own samples, so blocks give the same
+    bits as one call over all windows; one block's temporaries stay in cache (one call of
+    10k windows otherwise streams ~200 MB through memory per temporary).
+    """
+    step = max(1, BLOCK_BYTES // (8 * x.shape[1] * x.shape[2]))
+    for k in range(0, len(x), step):
+        rows = slice(k, k + step)
+        yield rows, np.asarray(x[rows], dtype=np.float64)
+
+
 def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Per channel variance, skewness, kurtosis, 5th central moment.
 
     Returns (features (W, 4·C) ordered channel by channel as :data:`STATS`, valid (W,)).
     """
     x = _check(windows, 2)
+    out = np.empty((len(x), 4 * x.shape[1]), dtype=np.float64)
+    valid = np.empty(len(x), dtype=np.bool_)
+    for rows, block in _blocks(x):
+        out[rows], valid[rows] = _stats_block(block)
+    return out, valid
+
+
+def _stats_block(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`tactile_stats` of one block (B, C, N), reusing two temporaries in place."""
     d = x - x.mean(axis=2, keepdims=True)
-    d2 = d * d
-    m2 = d2.mean(axis=2)
-    m3 = (d2 * d).mean(axis=2)
-    m4 = (d2 * d2).mean(axis=2)
-    m5 = (d2 * d2 * d).mean(axis=2)
+    t = d * d
+    m2 = t.mean(axis=2)
+    m3 = (t * d).mean(axis=2)
+    np.multiply(t, t, out=t)  # d⁴
+    m4 = t.mean(axis=2)
+    np.multiply(t, d, out=t)  # d⁵
+    m5 = t.mean(axis=2)
     valid = np.all(m2 > 0, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         skew = m3 / m2**1.5
@@ -53,8 +82,11 @@ def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
 def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
     """Per channel ``|FFT|`` bins 1..``bins`` → (W, bins·C), channel by channel."""
     x = _check(windows, 2 * bins + 1)
-    spectrum = np.abs(np.fft.rfft(x, axis=2))[:, :, 1 : bins + 1]
-    return spectrum.reshape(len(x), bins * x.shape[1])
+    out = np.empty((len(x), bins * x.shape[1]), dtype=np.float64)
+    for rows, block in _blocks(x):
+        spectrum = np.fft.rfft(block, axis=2)[:, :, 1 : bins + 1]
+        out[rows] = np.abs(spectrum).reshape(len(block), bins * x.shape[1])
+    return out
 
 
 def stats_names(channels: list[str]) -> list[str]:
