@@ -45,8 +45,12 @@ from terrainctl.io.dataset import (
 )
 from terrainctl.io.formats import Format, detect_format
 from terrainctl.io.output_lock import output_lock, remove_stale_temp
-from terrainctl.io.parquet_input import capture_parquet
-from terrainctl.io.tables import MODALITIES, TableWriter, write_table_atomic
+from terrainctl.io.tables import (
+    MODALITIES,
+    TableWriter,
+    table_from_pylist,
+    write_table_atomic,
+)
 
 RECORDINGS_FILE = "recordings.parquet"
 # recordings.parquet is rewritten (progress a killed run resumes from) at most this often:
@@ -192,6 +196,8 @@ def _capture(
 
     try:
         if fmt is Format.PARQUET:
+            from terrainctl.io.parquet_input import capture_parquet  # pyarrow.compute
+
             result = capture_parquet(spec, config, open_writer)
         else:
             result = capture_log(spec, fmt, config, open_writer, advance)
@@ -358,7 +364,7 @@ def _spec_columns(spec: RecordingSpec, rid: str) -> dict[str, Any]:
 
 def _write_recordings(captures: Path, rows: list[dict[str, Any]]) -> None:
     """Swap in a new recordings.parquet (temp file + rename)."""
-    table = pa.Table.from_pylist(rows, schema=RECORDINGS_SCHEMA)
+    table = table_from_pylist(rows, RECORDINGS_SCHEMA)  # pa.Table.from_pylist imports pandas
     write_table_atomic(table, captures / RECORDINGS_FILE)
 
 

@@ -17,8 +17,6 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-import jsonschema
-
 from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
 from terrainctl.io.decode import ROS2_DISTROS
 from terrainctl.io.formats import LOG_SUFFIXES, sniff_format
@@ -71,6 +69,8 @@ def load_schema(name: str) -> dict[str, Any]:
 
 def validate(document: Any, schema_name: str, where: Path) -> None:
     """Raise ConfigError naming the file and the first offending value."""
+    import jsonschema  # ~0.2 s of imports: only when a document is read
+
     validator = jsonschema.Draft202012Validator(load_schema(schema_name))
     errors = sorted(validator.iter_errors(document), key=lambda e: list(e.absolute_path))
     if errors:

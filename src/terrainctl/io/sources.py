@@ -20,7 +20,6 @@ from types import TracebackType
 from typing import Any, Self
 
 import numpy as np
-import yaml
 
 from terrainctl.errors import ReaderError
 from terrainctl.io.formats import Format, detect_format
@@ -380,6 +379,8 @@ def _storage_files(bag: Path, listed: Any) -> list[Path]:
 
 
 def _read_metadata(path: Path) -> dict[str, Any]:
+    import yaml
+
     try:
         doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
         info = doc["rosbag2_bagfile_information"]

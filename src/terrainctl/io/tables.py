@@ -303,8 +303,49 @@ def _output_error(final: Path, err: OSError) -> OutputError:
     )
 
 
+# Arrow types built straight from numpy buffers. pa.array / pa.scalar import pandas when it
+# is installed (0.3-0.7 s), which an ingest of fixed-layout messages never needs.
+_NUMPY_OF: dict[pa.DataType, np.dtype[Any]] = {
+    t: np.dtype(d)
+    for t, d in (
+        (pa.float64(), "<f8"), (pa.float32(), "<f4"), (pa.int64(), "<i8"), (pa.int32(), "<i4"),
+        (pa.int16(), "<i2"), (pa.int8(), "i1"), (pa.uint64(), "<u8"), (pa.uint32(), "<u4"),
+        (pa.uint16(), "<u2"), (pa.uint8(), "u1"),
+    )
+}  # fmt: skip
+
+
+def _from_numpy(values: NDArray[Any], typ: pa.DataType) -> pa.Array:
+    """1-D numpy column of Arrow type ``typ`` without a copy through Python objects."""
+    data = np.ascontiguousarray(values, dtype=_NUMPY_OF[typ])
+    return pa.Array.from_buffers(typ, len(data), [None, pa.py_buffer(data)])
+
+
+def _from_strings(values: list[str]) -> pa.Array:
+    """string column from a list of str (all str, no None)."""
+    encoded = [v.encode() for v in values]
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
+    np.cumsum(np.fromiter(map(len, encoded), np.int64, len(encoded)), out=offsets[1:])
+    if offsets[-1] >= 2**31:
+        return pa.array(values, pa.string())
+    buffers = [None, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(encoded))]
+    return pa.Array.from_buffers(pa.string(), len(encoded), buffers)
+
+
 def _constant(value: Any, typ: pa.DataType, n: int) -> pa.Array:
     """A column of ``n`` copies of ``value``."""
+    if value is None:
+        return pa.nulls(n, typ)
+    if isinstance(value, str) and typ == pa.string() and n * len(value.encode()) < 2**31:
+        size = len(value.encode())
+        offsets = np.arange(n + 1, dtype=np.int32) * np.int32(size)
+        data = pa.py_buffer(value.encode() * n)
+        return pa.Array.from_buffers(typ, n, [None, pa.py_buffer(offsets), data])
+    if typ in _NUMPY_OF and isinstance(value, int | float) and not isinstance(value, bool):
+        with contextlib.suppress(OverflowError, ValueError):
+            full = np.full(n, value, dtype=_NUMPY_OF[typ])
+            if full.size == 0 or full[0] == value:
+                return _from_numpy(full, typ)
     return pa.repeat(pa.scalar(value, typ), n)
 
 
@@ -331,7 +372,24 @@ def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
         return values
     if isinstance(values, np.ndarray) and values.ndim == 2:
         offsets = np.arange(0, values.size + 1, max(values.shape[1], 1), dtype=np.int32)
-        return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values.ravel(), pa.float64()))
+        flat = _from_numpy(values.ravel(), pa.float64())
+        return pa.ListArray.from_arrays(_from_numpy(offsets, pa.int32()), flat)
+    if isinstance(values, np.ndarray) and values.ndim == 1 and typ in _NUMPY_OF:
+        kind = values.dtype.kind
+        if (
+            kind == "f"
+            and _NUMPY_OF[typ].kind == "f"
+            and values.itemsize <= _NUMPY_OF[typ].itemsize
+        ):
+            return _from_numpy(values, typ)
+        if (
+            kind in "iu"
+            and _NUMPY_OF[typ].kind in "iu"
+            and np.can_cast(values.dtype, _NUMPY_OF[typ])
+        ):
+            return _from_numpy(values, typ)
+    if typ == pa.string() and isinstance(values, list) and all(type(v) is str for v in values):
+        return _from_strings(values)
     return pa.array(values, typ)
 
 
@@ -362,3 +420,62 @@ def write_table_atomic(table: pa.Table, final: Path) -> None:
 def _unlink_quietly(path: Path) -> None:
     with contextlib.suppress(OSError):  # a read-only directory: the file was never made
         path.unlink(missing_ok=True)
+
+
+def _validity(values: list[Any]) -> tuple[pa.Buffer | None, int]:
+    """Arrow validity bitmap of ``values`` (None = null) and the null count."""
+    mask = np.fromiter((v is not None for v in values), dtype=bool, count=len(values))
+    nulls = len(values) - int(mask.sum())
+    if not nulls:
+        return None, 0
+    return pa.py_buffer(np.packbits(mask, bitorder="little")), nulls
+
+
+def arrow_from_python(values: list[Any], typ: pa.DataType) -> pa.Array:
+    """Arrow array of ``typ`` from Python values (None = null) through numpy buffers.
+
+    For strings, integers, floats and lists / structs / maps of them: ``pa.array`` on
+    Python objects imports pandas when it is installed (0.3-0.7 s of start-up per run).
+    Any other type goes through ``pa.array``.
+    """
+    n = len(values)
+    valid, nulls = _validity(values)
+    if typ == pa.string() and all(v is None or type(v) is str for v in values):
+        encoded = [b"" if v is None else v.encode() for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.fromiter(map(len, encoded), np.int64, n), out=offsets[1:])
+        if offsets[-1] < 2**31:
+            data = [valid, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(encoded))]
+            return pa.Array.from_buffers(typ, n, data, null_count=nulls)
+    elif typ in _NUMPY_OF:
+        dtype = _NUMPY_OF[typ]
+        filled = [(0 if v is None else v) for v in values]
+        with contextlib.suppress(OverflowError, TypeError, ValueError):
+            data_arr = np.array(filled, dtype=dtype)
+            if dtype.kind == "f" or all(type(v) is int for v in filled):
+                buffers = [valid, pa.py_buffer(data_arr)]
+                return pa.Array.from_buffers(typ, n, buffers, null_count=nulls)
+    elif pa.types.is_list(typ) or pa.types.is_map(typ):
+        items = [() if v is None else v for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.fromiter(map(len, items), np.int64, n), out=offsets[1:])
+        flat = [x for item in items for x in item]
+        mask = None if not nulls else pa.array(np.fromiter((v is None for v in values), bool, n))
+        if pa.types.is_map(typ):
+            keys = arrow_from_python([k for k, _ in flat], typ.key_type)
+            vals = arrow_from_python([v for _, v in flat], typ.item_type)
+            return pa.MapArray.from_arrays(_from_numpy(offsets, pa.int32()), keys, vals,
+                                           type=typ, mask=mask)  # fmt: skip
+        child = arrow_from_python(flat, typ.value_type)
+        return pa.ListArray.from_arrays(_from_numpy(offsets, pa.int32()), child, type=typ,
+                                        mask=mask)  # fmt: skip
+    elif pa.types.is_struct(typ) and not nulls:
+        children = [arrow_from_python([v.get(f.name) for v in values], f.type) for f in typ]
+        return pa.StructArray.from_arrays(children, fields=list(typ))
+    return pa.array(values, typ)
+
+
+def table_from_pylist(rows: list[dict[str, Any]], schema: pa.Schema) -> pa.Table:
+    """``pa.Table.from_pylist(rows, schema=schema)`` without importing pandas."""
+    columns = [arrow_from_python([r.get(f.name) for r in rows], f.type) for f in schema]
+    return pa.Table.from_arrays(columns, schema=schema)
