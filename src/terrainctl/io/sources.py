@@ -99,6 +99,51 @@ class Ros1Source(_Base):
     def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         from rosbags.rosbag1 import Reader
 
+        from terrainctl.io.ros1_chunks import open_index
+
+        reader = Reader(self.path)
+        index = open_index(reader)
+        if index is None:  # rosbags opens it (and names what is wrong with it)
+            yield from self._rosbags_items()
+            return
+        try:
+            yield from self._bulk_items(index)
+        finally:
+            if reader.bio is not None:
+                reader.bio.close()
+
+    def _channels(self, connections: Any) -> dict[int, Channel]:
+        return {
+            conn.id: Channel(
+                id=conn.id,
+                topic=conn.topic,
+                msgtype=normalize_msgtype(conn.msgtype),
+                encoding="ros1",
+                msgdef=conn.msgdef.data,
+                msgdef_format="msg" if conn.msgdef.data else "",
+            )
+            for conn in connections
+        }
+
+    def _bulk_items(self, index: Any) -> Iterator[RawMessage | ChunkMessages]:
+        """Messages in ``Reader.messages()`` order, a chunk's run at a time (ros1_chunks)."""
+        from terrainctl.io.ros1_chunks import batches
+
+        reader = index.reader
+        channels = self._channels(reader.connections)
+        counts: dict[str, int] = {}
+        for conn in reader.connections:
+            counts[conn.topic] = counts.get(conn.topic, 0) + index.counts[conn.id]
+        self.index_counts = counts
+        try:
+            for batch, _ in batches(index):
+                yield ChunkMessages(batch, channels)
+        except Exception as err:
+            raise ReaderError(_ros1_chunk_error(self.path, reader, err)) from err
+
+    def _rosbags_items(self) -> Iterator[RawMessage | ChunkMessages]:
+        from rosbags.rosbag1 import Reader
+
         with Reader(self.path) as reader:
             channels: dict[int, Channel] = {}
             counts: dict[str, int] = {}
