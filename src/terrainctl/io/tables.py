@@ -388,9 +388,21 @@ def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
             and np.can_cast(values.dtype, _NUMPY_OF[typ])
         ):
             return _from_numpy(values, typ)
-    if typ == pa.string() and isinstance(values, list) and all(type(v) is str for v in values):
-        return _from_strings(values)
+    if typ == pa.string() and isinstance(values, list) and values:
+        distinct = _distinct(values)
+        if distinct is not None and all(type(v) is str for v in distinct):
+            if len(distinct) == 1:  # a topic or frame_id column: one string n times
+                return _constant(values[0], typ, len(values))
+            return _from_strings(values)
     return pa.array(values, typ)
+
+
+def _distinct(values: list[Any]) -> set[Any] | None:
+    """The distinct values of ``values`` (None when one is unhashable)."""
+    try:
+        return set(values)
+    except TypeError:
+        return None
 
 
 def write_bytes_atomic(data: bytes, final: Path) -> None:
