@@ -10,6 +10,12 @@ BOUNCE_FEATURES ?= --extractor bounce
 
 .PHONY: demo test lint fixtures bench clean
 
+# every terrainctl call of the demo goes through demo/timed.sh, which logs its wall time
+DEMO_TIMES ?= demo-out/step-times.tsv
+TIMED := demo/timed.sh
+export DEMO_TIMES
+export TERRAINCTL_BIN := $(BIN)/terrainctl
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -21,17 +27,19 @@ $(STAMP): pyproject.toml
 ## train / evaluate / fuse: seed 000 Tables 1-4 (walas12, paper counts) and seed 002 Table 2,
 ## then synth-controller / simulate: the gait supervisor, a route, the locomotion chart
 demo: $(STAMP)
-	$(BIN)/terrainctl ingest fixtures/dataset -o demo-out/fixtures/captures --force
+	mkdir -p demo-out && : > $(DEMO_TIMES)
+	$(TIMED) ingest fixtures/dataset -o demo-out/fixtures/captures --force
 	for preset in $(PRESETS); do \
-	  $(BIN)/terrainctl synth-dataset demo-out/$$preset/logs --preset $$preset --scale small && \
-	  $(BIN)/terrainctl ingest demo-out/$$preset/logs -o demo-out/$$preset/captures && \
-	  $(BIN)/terrainctl features demo-out/$$preset/captures -o demo-out/$$preset/features \
+	  $(TIMED) synth-dataset demo-out/$$preset/logs --preset $$preset --scale small && \
+	  $(TIMED) ingest demo-out/$$preset/logs -o demo-out/$$preset/captures && \
+	  $(TIMED) features demo-out/$$preset/captures -o demo-out/$$preset/features \
 	    $$(case $$preset in gait-grid) echo --extractor accel-trial;; \
 	                        bounce5) echo $(BOUNCE_FEATURES);; esac) \
 	    || exit 1; \
 	done
-	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(BIN)/terrainctl PYTHON=$(BIN)/python demo/learn.sh
-	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(BIN)/terrainctl demo/control.sh
+	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(TIMED) PYTHON=$(BIN)/python demo/learn.sh
+	WALAS12_SCALE=$(WALAS12_SCALE) TERRAINCTL=$(TIMED) demo/control.sh
+	$(BIN)/python demo/step_times.py $(DEMO_TIMES)
 
 ## test: lint, type-check, and run every test (the real-file corpus too when ../shared/realbags exists)
 test: $(STAMP) lint
@@ -46,9 +54,10 @@ lint: $(STAMP)
 fixtures: $(STAMP)
 	$(BIN)/python fixtures/make_fixtures.py
 
-## bench: the ingest and training benchmarks (side by side with plain rosbags / mcap / sklearn)
+## bench: every row of the README's speed table, baseline and terrainctl interleaved in one
+## run (benchmarks/bench_all.py), then the training benchmark
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_ingest.py
+	$(BIN)/python benchmarks/bench_all.py
 	$(BIN)/python benchmarks/bench_train.py
 
 clean:
