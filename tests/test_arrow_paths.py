@@ -77,9 +77,10 @@ def test_a_fixed_layout_ingest_does_not_import_pandas(tmp_path: Path) -> None:
     code = (
         "import sys; from pathlib import Path; from terrainctl.ingest import ingest; "
         f"ingest(Path({str(log)!r}), Path({str(tmp_path / 'c')!r}), force=True); "
-        "print(sorted(m for m in ('pandas', 'jsonschema', 'cv2', 'open3d', 'sklearn') "
-        "if m in sys.modules))"
-    )
+        f"ingest(Path({str(log)!r}), Path({str(tmp_path / 'c')!r}), force=True); "
+        "print(sorted(m for m in ('pandas', 'jsonschema', 'cv2', 'open3d', 'sklearn', "
+        "'pyarrow.dataset') if m in sys.modules))"
+    )  # the second ingest reads the first one's recordings.parquet
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
     table = pq.read_table(next((tmp_path / "c" / "ft").glob("*.parquet")))

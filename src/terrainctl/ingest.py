@@ -133,7 +133,7 @@ def _read_previous(captures: Path) -> dict[str, dict[str, Any]]:
     if not path.is_file():
         return {}
     try:
-        rows = pq.read_table(path).to_pylist()
+        rows = pq.ParquetFile(path).read().to_pylist()  # read_table imports pyarrow.dataset
     except (OSError, pa.ArrowException):
         return {}  # an unreadable index only costs a re-ingest
     return {row["recording_id"]: row for row in rows}

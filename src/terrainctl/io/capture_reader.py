@@ -33,7 +33,7 @@ def read_recordings(captures: Path) -> list[dict[str, Any]]:
         msg = f"{captures}: no recordings.parquet; run `terrainctl ingest` into it first"
         raise DatasetError(msg)
     try:
-        rows: list[dict[str, Any]] = pq.read_table(path).to_pylist()
+        rows: list[dict[str, Any]] = _read_parquet(path).to_pylist()
     except (OSError, pa.ArrowException) as err:
         raise _unreadable(path, err) from None
     return rows
@@ -57,12 +57,22 @@ def check_tables(captures: Path, row: dict[str, Any]) -> None:
             raise DatasetError(msg)
 
 
+def _read_parquet(path: Path, columns: list[str] | None = None) -> pa.Table:
+    """One Parquet file (pq.read_table goes through pyarrow.dataset: ~1 s of imports)."""
+    with pq.ParquetFile(path) as parquet:
+        missing = sorted(set(columns or ()) - set(parquet.schema_arrow.names))
+        if missing:
+            msg = f"no column(s) {', '.join(missing)}"
+            raise pa.ArrowInvalid(msg)
+        return parquet.read(columns=columns)
+
+
 def _table(captures: Path, modality: str, rid: str, columns: list[str] | None = None) -> Any:
     path = captures / modality / f"{rid}.parquet"
     if not path.is_file():
         return None
     try:
-        table = pq.read_table(path, columns=columns)
+        table = _read_parquet(path, columns)
     except (OSError, pa.ArrowException) as err:
         raise _unreadable(path, err) from None
     if table.num_rows == 0:
