@@ -16,6 +16,7 @@ Usage: python benchmarks/bench_all.py [--repeat 5] [--quick] [--only ingest,feat
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shutil
@@ -188,15 +189,23 @@ LAUNCH = (
 )
 
 
-def run_proc(args: list[str]) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MiB) of one child process; raises when it fails."""
+def run_proc(args: list[str], messages: int | None = None) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MiB) of one child process; raises when it fails, or, with
+    ``messages``, when the ingest's --json report does not say it read that many."""
     start = time.perf_counter()
     done = subprocess.run([PY, "-c", LAUNCH, *args], capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
     if done.returncode:
         msg = f"{' '.join(args[:4])} failed ({done.returncode}): {done.stderr.strip()[-400:]}"
         raise RuntimeError(msg)
-    return wall, int(done.stdout.strip().splitlines()[-1]) / 1024
+    lines = done.stdout.strip().splitlines()
+    if messages is not None:
+        report = json.loads("\n".join(lines[:-1]))
+        (rec,) = report["recordings"]
+        if rec["error"] is not None or rec["n_messages"] != messages:
+            msg = f"ingest read {rec['n_messages']} messages (want {messages}): {rec['error']}"
+            raise RuntimeError(msg)
+    return wall, int(lines[-1]) / 1024
 
 
 def ingest_args(path: Path, out: Path) -> list[str]:
@@ -234,13 +243,13 @@ def spread(values: list[float], scale: float = 1.0, fmt: str = "{:.3f}") -> str:
     return f"{fmt.format(statistics.median(v))} [{fmt.format(v[0])}-{fmt.format(v[-1])}]"
 
 
-def ingest_row(label: str, path: Path, repeat: int, goal: float) -> None:
+def ingest_row(label: str, path: Path, repeat: int, goal: float, messages: int) -> None:
     before = load()
     scratch = Path(tempfile.mkdtemp(dir=OUT))
     try:
         times = interleave({
             "plain": lambda: run_proc([PY, "-c", PLAIN_LOOP, str(path)])[0],
-            "ours": lambda: run_proc(ingest_args(path, scratch / "c"))[0],
+            "ours": lambda: run_proc(ingest_args(path, scratch / "c"), messages)[0],
         }, repeat)  # fmt: skip
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -257,7 +266,7 @@ def depth_row(n: int, repeat: int) -> None:
     rss: dict[str, list[float]] = {"ours": [], "raw": []}
 
     def ours() -> float:
-        wall, peak = run_proc(ingest_args(path, scratch / "c"))
+        wall, peak = run_proc(ingest_args(path, scratch / "c"), 2 * n)
         rss["ours"].append(peak)
         return wall
 
@@ -289,7 +298,7 @@ def startup_rows(repeat: int) -> None:
     row("start-up: terrainctl ingest --help", spread(times["help"]) + " s",
         "python -c pass " + spread(times["pass"]) + " s", None, "-", None, before)  # fmt: skip
     ingest_row("ingest 2,000 WrenchStamped (ROS2 MCAP), whole process", ros2_wrench(2000),
-               repeat, 1.0)  # fmt: skip
+               repeat, 1.0, 2000)  # fmt: skip
 
 
 def tactile_rows(repeat: int, n: int) -> None:
@@ -409,9 +418,9 @@ def main() -> int:
         startup_rows(repeat)
     if "ingest" in only:
         ingest_row(f"ingest {n_ft:,} WrenchStamped, ROS2 MCAP, whole process", ros2_wrench(n_ft),
-                   repeat, 5.0)  # fmt: skip
+                   repeat, 5.0, n_ft)  # fmt: skip
         ingest_row(f"ingest {n_ft:,} WrenchStamped, ROS1 bag, whole process", ros1_wrench(n_ft),
-                   repeat, 4.0)  # fmt: skip
+                   repeat, 4.0, n_ft)  # fmt: skip
     if "depth" in only:
         depth_row(50 if args.quick else 500, repeat)
     if "tactile" in only:
