@@ -1,4 +1,5 @@
-"""Arrow columns built from numpy buffers (no pandas import) equal pyarrow's own conversion."""
+"""Arrow columns built from numpy buffers (no pandas import) equal pyarrow's own conversion;
+depth stored as uint16 mm reads back as the same metres."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.ingest import RECORDINGS_SCHEMA
+from terrainctl.ingest import RECORDINGS_SCHEMA, ingest
 from terrainctl.io.tables import _column_array, _constant, table_from_pylist
 
-from .bags import wrench, write_bag
+from .bags import STORE, wrench, write_bag
 
 WRENCH = "geometry_msgs/msg/WrenchStamped"
 
@@ -86,3 +87,39 @@ def test_a_fixed_layout_ingest_does_not_import_pandas(tmp_path: Path) -> None:
     table = pq.read_table(next((tmp_path / "c" / "ft").glob("*.parquet")))
     assert table.column("fx").to_pylist() == [float(i) for i in range(50)]
     assert set(table.column("frame_id").to_pylist()) == {"f"}
+
+
+def test_depth_is_stored_as_uint16_mm_and_read_back_as_the_same_metres(tmp_path: Path) -> None:
+    from terrainctl.features.depth import confidence_filter_frames, quadtree_features
+    from terrainctl.io.capture_reader import read_recording, read_recordings
+    from terrainctl.io.messages import depth_metres
+
+    from .bags import image
+
+    rng = np.random.default_rng(3)
+    mm = [rng.integers(0, 3000, (48, 64), dtype=np.uint16) for _ in range(4)]
+    mm[0][:5, :5] = 0  # no return
+    conf = [rng.integers(0, 900, (48, 64), dtype=np.uint16) for _ in range(4)]
+    msgs = []
+    for k in range(4):
+        for topic, pixels in (("/depth", mm[k]), ("/confidence", conf[k])):
+            data = pixels.astype("<u2").tobytes()
+            msgs.append((topic, "sensor_msgs/msg/Image", image(k, height=48, width=64, data=data)))
+    log = write_bag(tmp_path / "d.mcap", msgs)
+    ingest(log, tmp_path / "c", force=True)
+    (table,) = (tmp_path / "c" / "depth").glob("*.parquet")
+    stored = pq.read_table(table)
+    assert set(stored.column("depth_dtype").to_pylist()) == {"<u2"}
+    assert set(stored.column("depth_scale").to_pylist()) == {0.001}
+    assert [len(b) for b in stored.column("depth").to_pylist()] == [48 * 64 * 2] * 4
+    (row,) = read_recordings(tmp_path / "c")
+    frames = read_recording(tmp_path / "c", row, ("depth",)).frames["depth"]
+    # the float32 metres ingest stored before: uint16 mm * float32(0.001), NaN where 0
+    before = [depth_metres(STORE.deserialize_cdr(STORE.serialize_cdr(m, t), t))
+              for _, t, m in msgs[::2]]  # fmt: skip
+    for got, want in zip(frames.data, before, strict=True):
+        np.testing.assert_array_equal(got, want)
+    depth, c = np.stack(frames.data), np.stack(frames.confidence).astype(np.float32)
+    feats = quadtree_features(confidence_filter_frames(depth, c)[0], level=3)
+    want_feats = quadtree_features(confidence_filter_frames(np.stack(before), c)[0], level=3)
+    assert np.array_equal(feats, want_feats)

@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.io.tables import confidence_array, row_array
+from terrainctl.io.tables import confidence_array, row_array, stored_array
 
 from .conftest import recordings
 
@@ -127,6 +127,12 @@ def test_depth_frames_and_confidence_maps(
     for g, w, c in zip(got, expected["/depth/image"], expected["/depth/confidence"], strict=True):
         depth = row_array(g, "depth", "depth")
         assert depth.dtype == np.float32
+        # stored as the sensor's uint16 mm (half the bytes of float32 m), scale in the row
+        stored = stored_array(g, "depth", "depth")
+        assert g["depth_dtype"] == "<u2" and g["depth_scale"] == 0.001
+        assert len(g["depth"]) == 2 * depth.size
+        want_m = np.where(stored == 0, np.nan, stored.astype(np.float32) * np.float32(0.001))
+        np.testing.assert_array_equal(depth, want_m)  # the float32 metres ingest stored before
         np.testing.assert_allclose(depth, np.array(w["depth_m"], dtype=np.float64), rtol=1e-6)
         assert g["source_encoding"] == "16UC1"
         conf = confidence_array(g)
@@ -137,6 +143,7 @@ def test_depth_frames_and_confidence_maps(
         np.testing.assert_array_equal(
             row_array(g, "depth", "depth"), np.array(w["depth_m"], dtype=np.float32)
         )
+        assert g["depth_dtype"] == "<f4" and g["depth_scale"] == 1.0
         assert confidence_array(g) is None
     assert len(got32) == len(expected["/depth32/image"])
 
@@ -178,4 +185,4 @@ def test_tables_carry_their_layout_in_metadata(fixture_captures: Path) -> None:
     rid = _row_of(fixture_captures, "grass/full_ros2.mcap")["recording_id"]
     meta = pq.read_schema(fixture_captures / "depth" / f"{rid}.parquet").metadata
     assert meta[b"terrainctl.modality"] == b"depth"
-    assert b'"depth": ["<f4", ["height", "width"]]' in meta[b"terrainctl.arrays"]
+    assert b'"depth": ["depth_dtype", ["height", "width"]]' in meta[b"terrainctl.arrays"]

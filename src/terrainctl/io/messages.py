@@ -202,6 +202,16 @@ def image_pixels(msg: Any) -> NDArray[Any]:
     return pixels[:, :, 0] if channels == 1 else pixels
 
 
+def depth_stored(msg: Any) -> tuple[NDArray[Any], float]:
+    """Depth Image as stored in a capture table: (16UC1 uint16 mm, 0.001) or (32FC1 → float32
+    metres with NaN = invalid, 1.0); metres = pixels × scale (:func:`depth_metres`)."""
+    if str(msg.encoding) == "16UC1":
+        pixels = image_pixels(msg)
+        if pixels.dtype == np.uint16:
+            return np.ascontiguousarray(pixels, dtype="<u2"), 0.001
+    return depth_metres(msg), 1.0
+
+
 def depth_metres(msg: Any) -> NDArray[np.float32]:
     """16UC1 (mm, 0 = no return) or 32FC1 (m) depth Image → H×W float32 metres, NaN = invalid."""
     if str(msg.encoding) not in DEPTH_ENCODINGS:

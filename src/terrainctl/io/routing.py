@@ -337,13 +337,15 @@ class DepthHandler(Handler):
         self.pairer = pairer
 
     def convert(self, msg: Any, raw: RawMessage) -> None:
-        depth = conv.depth_metres(msg)
+        depth, scale = conv.depth_stored(msg)
         self.pairer.add_depth(
             self._keys(msg, raw)
             | {
                 "height": depth.shape[0],
                 "width": depth.shape[1],
                 "depth": depth,
+                "depth_dtype": depth.dtype.str,
+                "depth_scale": scale,
                 "source_encoding": str(msg.encoding),
             }
         )

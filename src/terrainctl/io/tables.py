@@ -54,6 +54,8 @@ MODALITY_FIELDS: dict[str, list[pa.Field]] = {
         pa.field("height", pa.int32()),
         pa.field("width", pa.int32()),
         pa.field("depth", pa.large_binary()),
+        pa.field("depth_dtype", pa.string()),
+        pa.field("depth_scale", pa.float64()),
         pa.field("confidence", pa.large_binary()),
         pa.field("confidence_dtype", pa.string()),
         pa.field("source_encoding", pa.string()),
@@ -90,7 +92,9 @@ MODALITIES = tuple(MODALITY_FIELDS)
 
 # How to turn a binary column back into an array: (dtype, shape as column names / ints).
 ARRAY_COLUMNS: dict[str, dict[str, tuple[str, tuple[str | int, ...]]]] = {
-    "depth": {"depth": ("<f4", ("height", "width"))},
+    # depth as the sensor sent it: dtype in the row's depth_dtype column ("<u2" millimetres,
+    # 0 = no return; "<f4" metres, NaN = invalid), metres per unit in depth_scale
+    "depth": {"depth": ("depth_dtype", ("height", "width"))},
     "cloud": {"points": ("<f4", ("n_points", 3))},
     "rgb": {"rgb": ("|u1", ("height", "width", 3))},
 }
@@ -103,19 +107,42 @@ def modality_schema(modality: str) -> pa.Schema:
         "terrainctl.version": __version__,
         "terrainctl.arrays": json.dumps(ARRAY_COLUMNS.get(modality, {})),
         "terrainctl.units": json.dumps(
-            {"t_ns": "ns", "fx": "N", "tx": "N m", "ax": "m/s^2", "gx": "rad/s", "depth": "m"}
+            {
+                "t_ns": "ns",
+                "fx": "N",
+                "tx": "N m",
+                "ax": "m/s^2",
+                "gx": "rad/s",
+                "depth": "depth_scale m",
+            }
         ),
     }
     return pa.schema(KEY_FIELDS + MODALITY_FIELDS[modality], metadata=meta)
 
 
-def row_array(row: dict[str, Any], column: str, modality: str) -> NDArray[Any]:
-    """The numpy array stored in ``row[column]`` of a ``modality`` table (no decoding)."""
+def stored_array(row: dict[str, Any], column: str, modality: str) -> NDArray[Any]:
+    """The numpy array stored in ``row[column]`` of a ``modality`` table, as stored."""
     dtype, shape = ARRAY_COLUMNS[modality][column]
     if column == "confidence":
         dtype, shape = row["confidence_dtype"], ("height", "width")
+    if dtype in row:  # the dtype is in a column of the row (depth_dtype)
+        dtype = row[dtype]
     dims = tuple(int(row[d]) if isinstance(d, str) else d for d in shape)
     return np.frombuffer(row[column], dtype=np.dtype(dtype)).reshape(dims)
+
+
+def row_array(row: dict[str, Any], column: str, modality: str) -> NDArray[Any]:
+    """The array of ``row[column]``; depth frames as float32 metres, NaN where invalid.
+
+    Depth is stored as the sensor sent it (16UC1 millimetres: half the bytes of float32
+    metres) and converted here the way ingest converted it before: ``mm * float32(scale)``.
+    """
+    stored = stored_array(row, column, modality)
+    if modality != "depth" or column != "depth" or stored.dtype == np.float32:
+        return stored
+    metres = stored.astype(np.float32) * np.float32(row["depth_scale"])
+    metres[stored == 0] = np.nan
+    return metres
 
 
 def confidence_array(row: dict[str, Any]) -> NDArray[Any] | None:
