@@ -261,7 +261,7 @@ class TableWriter:
         column is a MessageError naming the topic, the log time and the column."""
         values = self._columns[field.name]
         try:
-            return pa.array(values, field.type)
+            return arrow_from_python(values, field.type)
         except (pa.ArrowException, OverflowError, TypeError, ValueError):
             pass
         for i, value in enumerate(values):
@@ -489,9 +489,13 @@ def arrow_from_python(values: list[Any], typ: pa.DataType) -> pa.Array:
     elif typ in _NUMPY_OF:
         dtype = _NUMPY_OF[typ]
         filled = [(0 if v is None else v) for v in values]
-        with contextlib.suppress(OverflowError, TypeError, ValueError):
-            data_arr = np.array(filled, dtype=dtype)
-            if dtype.kind == "f" or all(type(v) is int for v in filled):
+        if dtype.kind == "f":  # Python floats, or ints a float64 holds exactly
+            plain = all(type(v) is float or (type(v) is int and abs(v) <= 2**53) for v in filled)
+        else:  # Python ints only: no bools, numpy scalars or str
+            plain = all(type(v) is int for v in filled)
+        if plain:
+            with contextlib.suppress(OverflowError, TypeError, ValueError):
+                data_arr = np.array(filled, dtype=dtype)
                 buffers = [valid, pa.py_buffer(data_arr)]
                 return pa.Array.from_buffers(typ, n, buffers, null_count=nulls)
     elif pa.types.is_list(typ) or pa.types.is_map(typ):
