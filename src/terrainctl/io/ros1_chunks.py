@@ -41,54 +41,63 @@ class BagIndex:
 
 def open_index(reader: Any) -> BagIndex | None:
     """Read the index of the bag of the unopened rosbags ``reader``; None to fall back."""
-    from rosbags.rosbag1.reader import Header, RecordType, read_uint32
-
     try:
         bio = reader.path.open("rb")
     except OSError:
         return None
     reader.bio = bio
+    index = None
     try:
-        if bio.readline() != b"#ROSBAG V2.0\n":
-            return None
-        header = Header.read(bio, RecordType.BAGHEADER)
-        if "encryptor" in header and header.get_string("encryptor"):
-            return None
-        index_pos = header.get_uint64("index_pos")
-        conn_count, chunk_count = header.get_uint32("conn_count"), header.get_uint32("chunk_count")
-        if index_pos == 0 or chunk_count == 0:
-            return None
-        bio.seek(index_pos)
-        connections = [reader.read_connection() for _ in range(conn_count)]
-        chunk_infos = [reader.read_chunk_info() for _ in range(chunk_count)]
-        reader.chunks = {}
-        order = {c.id: k for k, c in enumerate(connections)}
-        if len(order) != len(connections):
-            return None
-        conns, times, chunks, offsets = [], [], [], []
-        for info in chunk_infos:
-            bio.seek(info.pos)
-            reader.chunks[info.pos] = reader.read_chunk()
-            for _ in range(len(info.connection_counts)):
-                idx = Header.read(bio, RecordType.IDXDATA)
-                if idx.get_uint32("ver") != 1:
-                    return None
-                conn, count = idx.get_uint32("conn"), idx.get_uint32("count")
-                size = read_uint32(bio)
-                if conn not in order or size != count * 12:
-                    return None
-                raw = bio.read(size)
-                if len(raw) != size:
-                    return None
-                entries = np.frombuffer(raw, dtype=_ENTRY)
-                times.append(entries["sec"].astype(np.int64) * 1_000_000_000 + entries["nsec"])
-                offsets.append(entries["offset"].astype(np.int64))
-                conns.append(np.full(count, conn, dtype=np.int64))
-                chunks.append(np.full(count, info.pos, dtype=np.int64))
+        index = _read_index(reader, bio)
     except Exception:  # rosbags' own open reports what is wrong with the file
-        bio.close()
-        reader.bio = None
+        index = None
+    finally:
+        if index is None:
+            bio.close()
+            reader.bio = None
+    return index
+
+
+def _read_index(reader: Any, bio: Any) -> BagIndex | None:
+    """:func:`open_index` on the open file ``bio``; None (or an exception) to fall back."""
+    from rosbags.rosbag1.reader import Header, RecordType, read_uint32
+
+    if bio.readline() != b"#ROSBAG V2.0\n":
         return None
+    header = Header.read(bio, RecordType.BAGHEADER)
+    if "encryptor" in header and header.get_string("encryptor"):
+        return None
+    index_pos = header.get_uint64("index_pos")
+    conn_count, chunk_count = header.get_uint32("conn_count"), header.get_uint32("chunk_count")
+    if index_pos == 0 or chunk_count == 0:
+        return None
+    bio.seek(index_pos)
+    connections = [reader.read_connection() for _ in range(conn_count)]
+    chunk_infos = [reader.read_chunk_info() for _ in range(chunk_count)]
+    reader.chunks = {}
+    order = {c.id: k for k, c in enumerate(connections)}
+    if len(order) != len(connections):
+        return None
+    conns, times, chunks, offsets = [], [], [], []
+    for info in chunk_infos:
+        bio.seek(info.pos)
+        reader.chunks[info.pos] = reader.read_chunk()
+        for _ in range(len(info.connection_counts)):
+            idx = Header.read(bio, RecordType.IDXDATA)
+            if idx.get_uint32("ver") != 1:
+                return None
+            conn, count = idx.get_uint32("conn"), idx.get_uint32("count")
+            size = read_uint32(bio)
+            if conn not in order or size != count * 12:
+                return None
+            raw = bio.read(size)
+            if len(raw) != size:
+                return None
+            entries = np.frombuffer(raw, dtype=_ENTRY)
+            times.append(entries["sec"].astype(np.int64) * 1_000_000_000 + entries["nsec"])
+            offsets.append(entries["offset"].astype(np.int64))
+            conns.append(np.full(count, conn, dtype=np.int64))
+            chunks.append(np.full(count, info.pos, dtype=np.int64))
     reader.connections = connections
     cat = (
         np.concatenate(a) if a else np.zeros(0, np.int64) for a in (conns, times, chunks, offsets)
