@@ -123,3 +123,16 @@ def test_depth_is_stored_as_uint16_mm_and_read_back_as_the_same_metres(tmp_path:
     feats = quadtree_features(confidence_filter_frames(depth, c)[0], level=3)
     want_feats = quadtree_features(confidence_filter_frames(np.stack(before), c)[0], level=3)
     assert np.array_equal(feats, want_feats)
+
+
+def test_depth_rows_of_tables_written_before_depth_dtype_read_as_float32_metres() -> None:
+    from terrainctl.io.tables import row_array
+
+    metres = np.array([[0.5, np.nan], [1.25, 3.0]], dtype="<f4")
+    old = {"height": 2, "width": 2, "depth": metres.tobytes()}  # no depth_dtype / depth_scale
+    got = row_array(old, "depth", "depth")
+    assert got.dtype == np.float32 and repr(got.tolist()) == repr(metres.tolist())
+    new = {"height": 1, "width": 2, "depth": np.array([[0, 1500]], "<u2").tobytes(),
+           "depth_dtype": "<u2", "depth_scale": 0.001}  # fmt: skip
+    want = np.array([[np.nan, np.float32(1500) * np.float32(0.001)]], dtype=np.float32)
+    np.testing.assert_array_equal(row_array(new, "depth", "depth"), want)

@@ -125,8 +125,8 @@ def stored_array(row: dict[str, Any], column: str, modality: str) -> NDArray[Any
     dtype, shape = ARRAY_COLUMNS[modality][column]
     if column == "confidence":
         dtype, shape = row["confidence_dtype"], ("height", "width")
-    if dtype in row:  # the dtype is in a column of the row (depth_dtype)
-        dtype = row[dtype]
+    if dtype == "depth_dtype":  # in the row; tables written before it held float32 metres
+        dtype = row.get("depth_dtype") or "<f4"
     dims = tuple(int(row[d]) if isinstance(d, str) else d for d in shape)
     return np.frombuffer(row[column], dtype=np.dtype(dtype)).reshape(dims)
 
