@@ -62,3 +62,35 @@ def test_names_and_too_short_windows() -> None:
     assert fft_names(["fx"], 3) == ["fx_fft01", "fx_fft02", "fx_fft03"]
     with pytest.raises(ValueError, match="too short"):
         tactile_fft(np.zeros((1, 6, 40)))
+
+
+def _whole_batch_reference(x: np.ndarray, bins: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """The one-pass implementation (all windows at once), kept to hold the bits; a constant
+    channel has variance, skewness, kurtosis and 5th moment 0."""
+    d = x - x.mean(axis=2, keepdims=True)
+    d2 = d * d
+    m2 = d2.mean(axis=2)
+    flat = np.sqrt(m2) <= 1e-12 * np.abs(x).max(axis=2)
+    safe = np.where(flat, 1.0, m2)
+    s = np.stack(
+        [np.where(flat, 0.0, m2), np.where(flat, 0.0, (d2 * d).mean(axis=2) / safe**1.5),
+         np.where(flat, 0.0, (d2 * d2).mean(axis=2) / (safe * safe) - 3.0),
+         np.where(flat, 0.0, (d2 * d2 * d).mean(axis=2))], axis=2,
+    ).reshape(len(x), -1)  # fmt: skip
+    f = np.abs(np.fft.rfft(x, axis=2))[:, :, 1 : bins + 1].reshape(len(x), -1)
+    return s, f
+
+
+@pytest.mark.parametrize("n_windows", [1, 53, 54, 55, 200])
+def test_cache_sized_blocks_give_the_whole_batch_bits(n_windows: int) -> None:
+    # 6x400 float64 windows come in blocks of 54: batches below, at and across block edges
+    rng = np.random.default_rng(n_windows)
+    x = rng.gamma(2.0, size=(n_windows, 6, 400)) * 7.0 - 3.0
+    x[0, 2] = 1.5  # a constant channel: a valid window, its channel's four values 0
+    stats_ref, fft_ref = _whole_batch_reference(x)
+    feats, valid = tactile_stats(x)
+    assert np.array_equal(feats, stats_ref) and valid.all()
+    assert np.array_equal(feats[0, 8:12], np.zeros(4)) and np.all(feats[0, :8] != 0)
+    assert np.array_equal(tactile_fft(x), fft_ref)
+    x32 = x.astype(np.float32)  # converted block by block, same as converting first
+    assert np.array_equal(tactile_stats(x32)[0], _whole_batch_reference(x32.astype(np.float64))[0])
