@@ -1,25 +1,33 @@
 #!/usr/bin/env python3
-"""Real terrain data: terrainctl's extractors × models beside the moments+SVM baseline, one run.
+"""Real terrain data: terrainctl from its CLI beside the moments+SVM baseline, same folds, one run.
 
 For each real set of ``../shared/realterrain`` (vulpi: wheeled robot, IMU 50 Hz + wheel
 joints 15 Hz, 1.7 s windows; hapmat: hand-held IMU stick, 100 Hz, 2 s windows; both
-non-overlapping, as that README), terrainctl's side is the CLI: ``python -m terrainctl
-ingest`` then ``features --modality ... --window W`` (and ``--extractor`` for the others);
-its tables are joined on ``sample_id`` (early fusion, as ``train`` does). The baseline of
-``realterrain/baseline.py`` (per-channel mean, std, skew, Pearson kurtosis, optionally
-plus |rfft| bins 1.., → StandardScaler → SVC(RBF, C = 10, gamma = scale)) is
-re-implemented here on the *same* windows (their t_start_ns / t_end_ns), read from the
-same captures.
+non-overlapping, as that README), terrainctl's side is the CLI a user runs: ``python -m
+terrainctl ingest``, ``features --window W`` (signal-window of each modality), then
+``train FEAT --extractor signal-window@imu [--extractor signal-window@joints] --model auto
+--drop-small-classes --oof-probs OOF``. Its grouped score (the row ``CLI: train --model
+auto``) is read from the model card; so are the scores of every portfolio model (svm-rbf
+with the fast search, hgb, extra-trees, logistic, ridge: terrainctl.models through
+``train``'s selection), each on train's StratifiedGroupKFold(5, shuffle, seed) folds. With
+``--minirocket``, minirocket@each modality → ``train --model ridge`` the same way.
 
-Scores: accuracy pooled over folds of GroupKFold(5) by run (the honest number) and of
-StratifiedKFold(5, shuffle, seed 0) over windows (leaky: windows of one run on both
-sides; the number papers publish). ``fit s`` is the median wall time of one fit on all
-windows (3 repeats). vulpi's DIRT_ROAD has a single run, so it is dropped (grouped CV
-cannot score it). Models: see :func:`models`. MiniRocket's transform is fitted without
-labels on all windows (as ``features`` does without a train split), its ridge per fold.
+The baseline of ``realterrain/baseline.py`` (per-channel mean, std, skew, Pearson
+kurtosis, optionally plus |rfft| bins 1.., → StandardScaler → SVC(RBF, C = 10, gamma =
+scale)) is re-implemented here on the *same* windows (the OOF table's rows: the rows train
+fit on, their t_start_ns / t_end_ns), read from the same captures, and scored on the *same*
+folds: ``terrainctl.selection.cv_splits`` rebuilt on those rows, checked by re-scoring
+logistic at its chosen parameters and matching the card's fold scores exactly.
+
+Columns: ``train folds`` mean fold accuracy on train's grouped folds (what the card
+reports); ``GroupKFold`` pooled accuracy over GroupKFold(5) by run; ``stratified`` pooled
+over StratifiedKFold(5, shuffle, seed) over windows (leaky: windows of one run on both sides;
+the number papers publish) — those two at each model's chosen parameters. ``select s``:
+train's search + CV time from the card; ``fit s``: one fit on all rows at the chosen
+parameters. The machine's load average is printed beside the table.
 
 Usage: python benchmarks/bench_real.py [--data ../shared/realterrain] [--work DIR]
-       [--sets vulpi,hapmat] [--models svm-rbf,...] [--json OUT]
+       [--sets vulpi,hapmat] [--minirocket] [--json OUT]
 """
 
 from __future__ import annotations
@@ -27,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import time
@@ -40,25 +47,24 @@ from scipy import stats
 
 from terrainctl.io.capture_reader import read_recording, read_recordings
 from terrainctl.io.feature_tables import FeatureTable, join_tables, read_feature_table
+from terrainctl.io.probs import ProbTable, read_probs
 
 HERE = Path(__file__).resolve().parent
 SETS: dict[str, dict[str, Any]] = {
-    "vulpi": {"window": 1.7, "modalities": ["imu", "joints"], "drop": ["DIRT_ROAD"]},
-    "hapmat": {"window": 2.0, "modalities": ["imu"], "drop": []},
-}
-# feature sets: name → (table stems, extra `features` arguments)
-FEATURE_SETS: dict[str, list[str]] = {
-    "signal-window": ["signal-window@{m}"],
+    "vulpi": {"window": 1.7, "modalities": ["imu", "joints"]},
+    "hapmat": {"window": 2.0, "modalities": ["imu"]},
 }
 
 
-def cli(*args: str) -> None:
-    """``python -m terrainctl ARGS`` with this checkout's sources first; fail loudly."""
+def cli(*args: str) -> float:
+    """``python -m terrainctl ARGS`` with this checkout's sources first; fail loudly; wall s."""
     env = {**os.environ, "PYTHONPATH": str(HERE.parent / "src")}
+    start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "terrainctl", *args], env=env,
                           capture_output=True, text=True, check=False)  # fmt: skip
     if done.returncode != 0:
         sys.exit(f"terrainctl {' '.join(args)} failed ({done.returncode}): {done.stderr.strip()}")
+    return time.perf_counter() - start
 
 
 def prepare(name: str, data: Path, work: Path, minirocket: bool) -> Path:
@@ -101,53 +107,143 @@ def baseline_matrix(captures: Path, table: FeatureTable, modalities: list[str],
     return out
 
 
-def models(names: list[str], seed: int) -> dict[str, Any]:
-    """terrainctl's model pipelines (``terrainctl.models``) at fixed parameters: svm-rbf at
-    the baseline's C = 10, gamma = scale (so the rows differ by their features only); a
-    name terrainctl does not have yet is the scikit-learn estimator of that name."""
-    from sklearn.ensemble import ExtraTreesClassifier, HistGradientBoostingClassifier
-    from sklearn.linear_model import RidgeClassifierCV
+def train_cli(features: Path, extractor: str, modalities: list[str], model: str,
+              out: Path, seed: int) -> tuple[dict[str, Any], ProbTable, float]:  # fmt: skip
+    """``train`` from the CLI on ``extractor@modality`` tables: its card, OOF table, wall s."""
+    tables = [a for m in modalities for a in ("--extractor", f"{extractor}@{m}")]
+    skops, oof = out / f"{extractor}-{model}.skops", out / f"{extractor}-{model}.oof.parquet"
+    wall = cli("train", str(features), *tables, "--model", model, "--drop-small-classes",
+               "--oof-probs", str(oof), "-o", str(skops), "--seed", str(seed))  # fmt: skip
+    card = json.loads(skops.with_suffix(".card.json").read_text())
+    return card, read_probs(oof), wall
+
+
+def aligned(table: FeatureTable, oof: ProbTable) -> FeatureTable:
+    """``table``'s rows in the order of ``oof``'s (the rows ``train`` fit on, in its order)."""
+    index = {s: i for i, s in enumerate(table.keys["sample_id"])}
+    return table.take(np.array([index[s] for s in oof.keys["sample_id"]], dtype=np.intp))
+
+
+def groups_of(table: FeatureTable) -> NDArray[Any]:
+    """Group ids as ``train`` takes them: the manifest's group, else the recording."""
+    return np.array([g if g is not None else r for g, r in
+                     zip(table.keys["group"], table.keys["recording_id"], strict=True)],
+                    dtype=object)  # fmt: skip
+
+
+def pipeline(name: str, params: dict[str, Any], scaler: str, seed: int) -> Any:
+    """terrainctl's pipeline of ``name`` (terrainctl.models) at ``params``: what train scored."""
+    from terrainctl.models import build_pipeline, model_spec
+
+    pipe = build_pipeline(model_spec(name), scaler=scaler, seed=seed)
+    return pipe.set_params(**params)
+
+
+def baseline_svc() -> Any:
+    """baseline.py's classifier: StandardScaler → SVC(RBF, C = 10, gamma = scale)."""
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
+    from sklearn.svm import SVC
 
-    from terrainctl.models import MODELS, build_pipeline
+    return make_pipeline(StandardScaler(), SVC(C=10.0, gamma="scale"))
 
-    fallback = {
-        "extra-trees": lambda: ExtraTreesClassifier(500, random_state=seed, n_jobs=-1),
-        "hgb": lambda: HistGradientBoostingClassifier(random_state=seed),
-        "ridge": lambda: make_pipeline(StandardScaler(), RidgeClassifierCV(np.logspace(-3, 3, 10))),
-    }
-    out = {}
-    for name in names:
-        if name in MODELS and name != "ridge":
-            pipe = build_pipeline(MODELS[name], scaler="standard", seed=seed)
-            if name == "svm-rbf":
-                pipe.set_params(clf__C=10.0, clf__gamma="scale")
-            out[name] = pipe
-        else:
-            out[name] = fallback[name]()
+
+def fold_scores(model: Any, x: NDArray[np.float64], y: NDArray[Any],
+                splits: list[tuple[Any, Any]]) -> list[float]:  # fmt: skip
+    """Accuracy of ``model`` on each (train, test) split."""
+    from sklearn.base import clone
+
+    out = []
+    for train, test in splits:
+        fitted = clone(model).fit(x[train], y[train])
+        out.append(float(np.mean(fitted.predict(x[test]) == y[test])))
     return out
 
 
-def score(model: Any, x: NDArray[np.float64], y: NDArray[Any], groups: NDArray[Any],
-          seed: int) -> dict[str, float]:  # fmt: skip
+def other_scores(model: Any, x: NDArray[np.float64], y: NDArray[Any], groups: NDArray[Any],
+                 seed: int) -> dict[str, float]:  # fmt: skip
+    """Pooled GroupKFold(5) and StratifiedKFold(5) accuracy, and one fit's wall time."""
     from sklearn.base import clone
     from sklearn.model_selection import GroupKFold, StratifiedKFold, cross_val_predict
 
     out = {}
-    folds = {"grouped": GroupKFold(5),
+    folds = {"groupkfold": GroupKFold(5),
              "stratified": StratifiedKFold(5, shuffle=True, random_state=seed)}  # fmt: skip
     for key, cv in folds.items():
         pred = cross_val_predict(clone(model), x, y, cv=cv,
-                                 groups=groups if key == "grouped" else None)  # fmt: skip
+                                 groups=groups if key == "groupkfold" else None)  # fmt: skip
         out[key] = float(np.mean(pred == y))
-    times = []
-    for _ in range(3):
-        start = time.perf_counter()
-        clone(model).fit(x, y)
-        times.append(time.perf_counter() - start)
-    out["fit_s"] = statistics.median(times)
+    start = time.perf_counter()
+    clone(model).fit(x, y)
+    out["fit_s"] = time.perf_counter() - start
     return out
+
+
+def run_set(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Every row of one data set: the CLI's auto and its portfolio, then the baseline."""
+    from terrainctl.selection import cv_splits
+
+    spec, seed = SETS[name], args.seed
+    features = prepare(name, args.data, args.work, args.minirocket)
+    captures, models_dir = args.work / name / "captures", args.work / name / "models"
+    models_dir.mkdir(parents=True, exist_ok=True)
+    tables = {p.stem: read_feature_table(p) for p in sorted(features.glob("*.parquet"))}
+    card, oof, wall = train_cli(features, "signal-window", spec["modalities"], "auto",
+                                models_dir, seed)  # fmt: skip
+    sig = aligned(join_tables([tables[f"signal-window@{m}"] for m in spec["modalities"]]), oof)
+    y, groups = sig.keys["label"].astype(str), groups_of(sig)
+    splits = cv_splits("grouped", y, groups, folds=card["cv"]["n_folds"], seed=seed)
+    dropped = card["training"]["dropped_classes"]
+    print(f"{name}: {len(y)} windows, {len(set(groups))} runs, {len(set(y))} classes "
+          f"(dropped: {', '.join(dropped) or 'none'}); train --model auto {wall:.1f} s wall",
+          file=sys.stderr)  # fmt: skip
+    by_model = {c["model"]: c for c in card["auto"]["candidates"] if "error" not in c}
+    # the folds are train's: logistic at its chosen parameters gives the card's fold scores
+    check = by_model["logistic"]
+    got = fold_scores(pipeline("logistic", check["params"], card["scaler"], seed), sig.X, y, splits)
+    if not np.allclose(got, check["per_fold"]):
+        sys.exit(f"{name}: folds differ from train's (logistic {got} vs card {check['per_fold']})")
+    rows = []
+
+    def add(features_name: str, model: str, d: int, folds_mean: float, x: NDArray[np.float64],
+            estimator: Any, select_s: float | None) -> None:  # fmt: skip
+        row = {"set": name, "features": features_name, "model": model, "n_features": d,
+               "train_folds": folds_mean, "select_s": select_s,
+               **other_scores(estimator, x, y, groups, seed)}  # fmt: skip
+        rows.append(row)
+        print(f"  {features_name:22s} {model:28s} d={d:5d} train folds {folds_mean:.3f} "
+              f"GroupKFold {row['groupkfold']:.3f} stratified {row['stratified']:.3f}",
+              file=sys.stderr)  # fmt: skip
+
+    add("signal-window", f"CLI: train --model auto → {card['model']}", sig.X.shape[1],
+        card["cv"]["mean"], sig.X, pipeline(card["model"], card["params"], card["scaler"], seed),
+        card["fit_time_s"])  # fmt: skip
+    for model, cand in by_model.items():
+        add("signal-window", model, sig.X.shape[1], cand["mean"], sig.X,
+            pipeline(model, cand["params"], card["scaler"], seed), cand["time_s"])  # fmt: skip
+    if args.minirocket:
+        mr_card, mr_oof, _ = train_cli(features, "minirocket", spec["modalities"], "ridge",
+                                       models_dir, seed)  # fmt: skip
+        mr = join_tables([tables[f"minirocket@{m}"] for m in spec["modalities"]])
+        mr = aligned(mr, mr_oof)
+        if not np.array_equal(mr.keys["sample_id"], sig.keys["sample_id"]):
+            sys.exit(f"{name}: minirocket's rows differ from signal-window's")
+        add("minirocket", "ridge", mr.X.shape[1], mr_card["cv"]["mean"], mr.X,
+            pipeline("ridge", mr_card["params"], mr_card["scaler"], seed),
+            mr_card["fit_time_s"])  # fmt: skip
+    for fft in (False, True):
+        x = baseline_matrix(captures, sig, spec["modalities"], fft=fft)
+        model = baseline_svc()
+        add(
+            "baseline moments" + ("+fft" if fft else ""),
+            "svm-rbf C=10 (baseline.py)",
+            x.shape[1],
+            float(np.mean(fold_scores(model, x, y, splits))),
+            x,
+            model,
+            None,
+        )
+    return rows
 
 
 def main() -> None:
@@ -155,49 +251,27 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "realterrain")
     parser.add_argument("--work", type=Path, default=HERE / "out" / "real")
     parser.add_argument("--sets", default="vulpi,hapmat")
-    parser.add_argument("--models", default="svm-rbf,logistic,extra-trees")  # also: hgb
-    parser.add_argument("--minirocket", action="store_true", help="Also the minirocket extractor.")
+    parser.add_argument("--minirocket", action="store_true",
+                        help="Also minirocket@each modality → train --model ridge.")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    results = []
-    for name in args.sets.split(","):
-        spec = SETS[name]
-        features = prepare(name, args.data, args.work, args.minirocket)
-        captures = args.work / name / "captures"
-        tables = {p.stem: read_feature_table(p) for p in sorted(features.glob("*.parquet"))}
-        sig = join_tables([tables[f"signal-window@{m}"] for m in spec["modalities"]])
-        keep = ~np.isin(sig.keys["label"], spec["drop"])
-        sig = sig.take(np.flatnonzero(keep))
-        y, groups = sig.keys["label"].astype(str), sig.keys["group"].astype(str)
-        candidates: dict[str, NDArray[np.float64]] = {
-            "baseline moments": baseline_matrix(captures, sig, spec["modalities"], fft=False),
-            "baseline moments+fft": baseline_matrix(captures, sig, spec["modalities"], fft=True),
-            "signal-window": sig.X,
-        }
-        if args.minirocket:
-            mr = join_tables([tables[f"minirocket@{m}"] for m in spec["modalities"]])
-            index = {s: i for i, s in enumerate(mr.keys["sample_id"])}
-            candidates["minirocket"] = mr.X[[index[s] for s in sig.keys["sample_id"]]]
-        print(f"{name}: {len(y)} windows, {len(set(groups))} runs, {len(set(y))} classes "
-              f"(dropped: {', '.join(spec['drop']) or 'none'})", file=sys.stderr)  # fmt: skip
-        for features_name, x in candidates.items():
-            names = ["svm-rbf"] if features_name.startswith("baseline") else args.models.split(",")
-            if features_name == "minirocket":
-                names = ["ridge"]
-            for model_name, model in models(names, args.seed).items():
-                got = score(model, x, y, groups, args.seed)
-                row = {"set": name, "features": features_name, "model": model_name,
-                       "n_features": x.shape[1], **got}  # fmt: skip
-                results.append(row)
-                print(f"  {features_name:24s} {model_name:12s} d={x.shape[1]:4d} "
-                      f"grouped {got['grouped']:.3f} stratified {got['stratified']:.3f} "
-                      f"fit {got['fit_s']:.2f} s", file=sys.stderr)  # fmt: skip
-    header = "| set | features | model | d | grouped | stratified | fit s |"
-    print(header + "\n|---|---|---|---|---|---|---|")
+    start, load0 = time.perf_counter(), os.getloadavg()
+    results = [row for name in args.sets.split(",") for row in run_set(name, args)]
+    load1 = os.getloadavg()
+    columns = ["set", "features", "model", "d", "train folds", "GroupKFold", "stratified",
+               "select s", "fit s"]  # fmt: skip
+    print("| " + " | ".join(columns) + " |\n" + "|---" * len(columns) + "|")
     for r in results:
+        select_s = "" if r["select_s"] is None else f"{r['select_s']:.1f}"
         print(f"| {r['set']} | {r['features']} | {r['model']} | {r['n_features']} | "
-              f"{r['grouped']:.3f} | {r['stratified']:.3f} | {r['fit_s']:.2f} |")  # fmt: skip
+              f"{r['train_folds']:.3f} | {r['groupkfold']:.3f} | {r['stratified']:.3f} | "
+              f"{select_s} | {r['fit_s']:.2f} |")  # fmt: skip
+    print(
+        f"\n{len(os.sched_getaffinity(0))} cores; load average (1, 5, 15 min) "
+        f"{' '.join(f'{v:.1f}' for v in load0)} at start, "
+        f"{' '.join(f'{v:.1f}' for v in load1)} at end; {time.perf_counter() - start:.0f} s"
+    )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
 
