@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
+from threadpoolctl import threadpool_limits
 
 from terrainctl.io.capture_reader import read_recording, read_recordings
 from terrainctl.io.feature_tables import FeatureTable, join_tables, read_feature_table
@@ -154,9 +155,10 @@ def fold_scores(model: Any, x: NDArray[np.float64], y: NDArray[Any],
     from sklearn.base import clone
 
     out = []
-    for train, test in splits:
-        fitted = clone(model).fit(x[train], y[train])
-        out.append(float(np.mean(fitted.predict(x[test]) == y[test])))
+    with threadpool_limits(1):  # as train: one OpenMP / BLAS thread per fit
+        for train, test in splits:
+            fitted = clone(model).fit(x[train], y[train])
+            out.append(float(np.mean(fitted.predict(x[test]) == y[test])))
     return out
 
 
@@ -169,13 +171,14 @@ def other_scores(model: Any, x: NDArray[np.float64], y: NDArray[Any], groups: ND
     out = {}
     folds = {"groupkfold": GroupKFold(5),
              "stratified": StratifiedKFold(5, shuffle=True, random_state=seed)}  # fmt: skip
-    for key, cv in folds.items():
-        pred = cross_val_predict(clone(model), x, y, cv=cv,
-                                 groups=groups if key == "groupkfold" else None)  # fmt: skip
-        out[key] = float(np.mean(pred == y))
-    start = time.perf_counter()
-    clone(model).fit(x, y)
-    out["fit_s"] = time.perf_counter() - start
+    with threadpool_limits(1):  # as train: one OpenMP / BLAS thread per fit, folds on 2 jobs
+        for key, cv in folds.items():
+            pred = cross_val_predict(clone(model), x, y, cv=cv, n_jobs=2,
+                                     groups=groups if key == "groupkfold" else None)  # fmt: skip
+            out[key] = float(np.mean(pred == y))
+        start = time.perf_counter()
+        clone(model).fit(x, y)
+        out["fit_s"] = time.perf_counter() - start
     return out
 
 
@@ -215,12 +218,15 @@ def run_set(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
               f"GroupKFold {row['groupkfold']:.3f} stratified {row['stratified']:.3f}",
               file=sys.stderr)  # fmt: skip
 
-    add("signal-window", f"CLI: train --model auto → {card['model']}", sig.X.shape[1],
-        card["cv"]["mean"], sig.X, pipeline(card["model"], card["params"], card["scaler"], seed),
-        card["fit_time_s"])  # fmt: skip
     for model, cand in by_model.items():
         add("signal-window", model, sig.X.shape[1], cand["mean"], sig.X,
             pipeline(model, cand["params"], card["scaler"], seed), cand["time_s"])  # fmt: skip
+    # the CLI's row: the chosen model at the card's parameters (its portfolio row's scores)
+    same = next(r for r in rows if r["model"] == card["model"])
+    if by_model[card["model"]]["params"] != card["params"]:
+        sys.exit(f"{name}: the card's parameters are not its auto candidate's")
+    rows.insert(0, {**same, "model": f"CLI: train --model auto → {card['model']}",
+                    "train_folds": card["cv"]["mean"], "select_s": card["fit_time_s"]})  # fmt: skip
     if args.minirocket:
         mr_card, mr_oof, _ = train_cli(features, "minirocket", spec["modalities"], "ridge",
                                        models_dir, seed)  # fmt: skip
