@@ -92,6 +92,14 @@ SCHEDULER_HELP = (
     "Run on Dask: tcp://HOST:PORT of a `dask scheduler`, or local:N for a LocalCluster of N "
     "processes [env: TERRAINCTL_SCHEDULER]."
 )
+# --keep-going of the commands that ingest a raw dataset themselves (features, train, ...)
+KeepGoingRaw = Annotated[
+    bool,
+    typer.Option(
+        "--keep-going",
+        help="Given a raw dataset: go on without the recordings that fail to ingest.",
+    ),
+]
 
 
 @contextmanager
@@ -360,13 +368,7 @@ def features(
     ] = None,
     jobs: Annotated[int, typer.Option("--jobs", help="Recordings processed in parallel.")] = 1,
     scheduler: Annotated[str | None, typer.Option("--scheduler", help=SCHEDULER_HELP)] = None,
-    keep_going: Annotated[
-        bool,
-        typer.Option(
-            "--keep-going",
-            help="Given a raw dataset: go on without the recordings that fail to ingest.",
-        ),
-    ] = False,
+    keep_going: KeepGoingRaw = False,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,

@@ -10,7 +10,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
+from terrainctl.cli import KeepGoingRaw, app, json_out, out
 
 
 @app.command("synth-controller")
@@ -44,13 +44,7 @@ def synth_controller(
         Path | None,
         typer.Option("--energy", help="energy.parquet: states are gaits, least J/cm per terrain."),
     ] = None,
-    keep_going: Annotated[
-        bool,
-        typer.Option(
-            "--keep-going",
-            help="Given a raw dataset: go on without the recordings that fail to ingest.",
-        ),
-    ] = False,
+    keep_going: KeepGoingRaw = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print controller.json.")] = False,
 ) -> None:
     """Eq. 9 speed per terrain, the DES supervisor (Eqs. 10-12) checked and synthesised with faudes.

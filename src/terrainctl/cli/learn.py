@@ -11,7 +11,15 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from terrainctl.cli import app, err, executor_for, json_out, out, report_skipped
+from terrainctl.cli import (
+    KeepGoingRaw,
+    app,
+    err,
+    executor_for,
+    json_out,
+    out,
+    report_skipped,
+)
 from terrainctl.errors import ConfigError, QualityGateError
 
 
@@ -132,13 +140,7 @@ def train(
     captures: Annotated[
         Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
     ] = None,
-    keep_going: Annotated[
-        bool,
-        typer.Option(
-            "--keep-going",
-            help="Given a raw dataset: go on without the recordings that fail to ingest.",
-        ),
-    ] = False,
+    keep_going: KeepGoingRaw = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the model card as JSON.")] = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
