@@ -39,7 +39,9 @@ for level in 2 3 4 5; do
     printf '[depth-quadtree]\nlevel = %s\nfilter = %s\n' "$level" "$filter" > "$d/features.toml"
     $T features "$H/captures" -o "$d" --extractor depth-quadtree --config "$d/features.toml" >/dev/null
     for model in lda svm-linear; do
-      $T train "$d/depth-quadtree.parquet" -o "$d/$model.skops" --model "$model" --cv split >/dev/null
+      # --jobs 1: on tables this small, starting worker processes costs more than it saves
+      $T train "$d/depth-quadtree.parquet" -o "$d/$model.skops" --model "$model" --cv split \
+        --jobs 1 >/dev/null
     done
   done
 done
