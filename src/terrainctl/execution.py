@@ -273,10 +273,10 @@ def _dask_client(scheduler: str) -> Iterator[tuple[Any, str]]:
 
 
 @contextmanager
-def joblib_on(executor: Executor, jobs: int) -> Iterator[int]:
+def joblib_on(executor: Executor, jobs: int | None) -> Iterator[int | None]:
     """Inside the body, joblib calls (scikit-learn's ``n_jobs``) run on ``executor``'s Dask
     workers (joblib's dask backend); yields the ``n_jobs`` to pass: -1 (every worker) on
-    Dask, else ``jobs`` on joblib's own local backend."""
+    Dask, else ``jobs`` (None: :func:`fold_parallelism` decides) on joblib's own backend."""
     if not isinstance(executor, DaskExecutor):
         yield jobs
         return
@@ -284,6 +284,33 @@ def joblib_on(executor: Executor, jobs: int) -> Iterator[int]:
 
     with parallel_config(backend="dask"):
         yield -1
+
+
+# tables with fewer rows than this train on threads by default: starting loky's worker
+# processes (~2-4 s on a loaded 2-core machine, user time doubled) cost more than their fits
+SMALL_TABLE_ROWS = 2000
+
+
+@contextmanager
+def fold_parallelism(jobs: int | None, n_rows: int) -> Iterator[int]:
+    """The ``n_jobs`` of ``train``'s joblib calls for a table of ``n_rows`` rows.
+
+    An explicit ``jobs`` (``--jobs N``, or -1 on Dask) is yielded as it is. None (the
+    default): all cores, on joblib's threading backend below ``SMALL_TABLE_ROWS`` rows
+    (threads start in microseconds; LIBSVM, LAPACK and the tree builders release the GIL),
+    else on its loky worker processes. The fitted models do not depend on the choice.
+    """
+    if jobs is not None:
+        yield jobs
+        return
+    n = default_jobs()
+    if n == 1 or n_rows >= SMALL_TABLE_ROWS:
+        yield n
+        return
+    from joblib import parallel_config
+
+    with parallel_config(backend="threading"):
+        yield n
 
 
 def ordered(

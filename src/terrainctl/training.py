@@ -21,6 +21,7 @@ import numpy as np
 
 from terrainctl import __version__
 from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.execution import fold_parallelism
 from terrainctl.io.feature_tables import (
     KEY_COLUMNS,
     FeatureTable,
@@ -264,7 +265,7 @@ def train(
     seed: int = 0,
     grid: dict[str, list[Any]] | None = None,
     leakage_audit: bool = False,
-    jobs: int = 1,
+    jobs: int | None = 1,
     on_candidate: Callable[[int, int], None] | None = None,
     repeat: int = 0,
     test_size: float = 0.5,
@@ -320,29 +321,30 @@ def train(
     # --cv split selects hyper-parameters inside the train split: grouped where it can be
     enough = min(groups_per_class(y, groups).values()) >= 2
     protocol = cv if cv != "split" else ("grouped" if enough else "stratified")
-    options: dict[str, Any] = {
-        "scaler": scaler, "protocol": protocol, "folds": folds, "seed": seed,
-        "search": search, "jobs": jobs,
-    }  # fmt: skip
-    auto = None
-    if spec is None:
-        if grid is not None:
-            msg = "--model auto searches each model's default grid; drop --grid"
-            raise ConfigError(msg)
-        chosen, auto = _auto(fit.X, y, groups, on_model=on_model, **options)
-        spec = chosen.spec
-    else:
-        chosen = select(spec, fit.X, y, groups, grid=grid, on_candidate=on_candidate, **options)
-    result = fit_model(
-        spec, fit.X, y, groups, scaler=scaler, protocol=protocol, folds=folds, seed=seed,
-        audit=leakage_audit, jobs=jobs, selection=chosen,
-    )  # fmt: skip
-    oof = None
-    if oof_probs is not None:
-        oof = _write_oof(
-            oof_probs, spec, chosen, fit, y, groups,
-            output=output, scaler=scaler, seed=seed, jobs=jobs,
+    with fold_parallelism(jobs, len(y)) as n_jobs:
+        options: dict[str, Any] = {
+            "scaler": scaler, "protocol": protocol, "folds": folds, "seed": seed,
+            "search": search, "jobs": n_jobs,
+        }  # fmt: skip
+        auto = None
+        if spec is None:
+            if grid is not None:
+                msg = "--model auto searches each model's default grid; drop --grid"
+                raise ConfigError(msg)
+            chosen, auto = _auto(fit.X, y, groups, on_model=on_model, **options)
+            spec = chosen.spec
+        else:
+            chosen = select(spec, fit.X, y, groups, grid=grid, on_candidate=on_candidate, **options)
+        result = fit_model(
+            spec, fit.X, y, groups, scaler=scaler, protocol=protocol, folds=folds, seed=seed,
+            audit=leakage_audit, jobs=n_jobs, selection=chosen,
         )  # fmt: skip
+        oof = None
+        if oof_probs is not None:
+            oof = _write_oof(
+                oof_probs, spec, chosen, fit, y, groups,
+                output=output, scaler=scaler, seed=seed, jobs=n_jobs,
+            )  # fmt: skip
     repeats = None
     if repeat:
         repeats = repeated_splits(

@@ -167,7 +167,7 @@ def train(
         raise ConfigError(msg)
     with (
         executor_for(1, scheduler) as executor,
-        joblib_on(executor, jobs or os.cpu_count() or 1) as n_jobs,
+        joblib_on(executor, jobs) as n_jobs,
         Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
     ):
         task = bars.add_task(f"{model} grid", total=None)
