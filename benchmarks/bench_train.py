@@ -1,7 +1,7 @@
 """Training time: fast vs full svm-rbf selection at 2.7k x 200, the seed-000-scale grid
 search, and a 20,000-sample table.
 
-    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--parts s,a,b]
+    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--parts s,a,b,j]
 
 (s) 2,720 windows x 200 features x 5 classes from 68 runs (the issue-11 wheeled-robot
     table's shape), + 680 windows of 17 held-out runs: ``train``'s svm-rbf selection with
@@ -20,6 +20,12 @@ search, and a 20,000-sample table.
 (b) 20,000 samples (+ 5,000 held out) of the same shape: fit time and held-out accuracy
     of one svm-rbf fit at fixed C, gamma (with its calibration folds), svm-rbf-approx
     (Nystroem 500 + linear SVM) and svm-linear — one repeat each (minutes).
+(j) train's default --jobs against --jobs 1, --jobs 2 and plain scikit-learn
+    (cross_val_score on the same folds + one fit, in-process): lda on 400 windows of 80
+    runs (a Table 2 cell's size: the default fits the folds on threads) and hgb (50
+    iterations, 2 grid points) on 6,000 windows (the default uses loky processes, as
+    before). Each timing is a fresh process (worker start-up counted, interpreter start
+    not); medians of --repeats, variants interleaved.
 Data: scikit-learn's make_classification (seeded) with a per-run offset, so grouped
 folds mean something. This machine is shared: read ratios, not absolute seconds.
 """
@@ -208,13 +214,75 @@ def large() -> None:
         )
 
 
+_JOBS_CASES = {"lda": (80, 5, {}), "hgb": (240, 25, {"clf__max_iter": [50]})}
+
+
+def _one_jobs_fit(model: str, variant: str) -> float:
+    """Seconds of one selection + final fit (``variant``: default, 1, 2 or sklearn)."""
+    from sklearn.base import clone
+    from sklearn.model_selection import cross_val_score
+
+    from terrainctl.execution import fold_parallelism
+    from terrainctl.models import MODELS, build_pipeline
+    from terrainctl.selection import cv_splits, fit_model
+
+    n_runs, per_run, grid = _JOBS_CASES[model]
+    x, y, groups = _runs_table(n_runs, per_run, seed=0)
+    spec = MODELS[model]
+    start = time.perf_counter()
+    if variant == "sklearn":
+        base = build_pipeline(spec, scaler="minmax", seed=0)
+        splits = cv_splits("grouped", y, groups, folds=5, seed=0)
+        points = [{"clf__max_leaf_nodes": v} | {k: w[0] for k, w in grid.items()}
+                  for v in spec.grid.get("clf__max_leaf_nodes", [None])]  # fmt: skip
+        for params in points:
+            one = clone(base).set_params(**{k: v for k, v in params.items() if v is not None})
+            cross_val_score(one, x, y, cv=splits, n_jobs=1)
+        clone(one).fit(x, y)
+    else:
+        jobs = None if variant == "default" else int(variant)
+        full = {k: list(v) for k, v in spec.grid.items()} | grid
+        with fold_parallelism(jobs, len(y)) as n_jobs:
+            fit_model(spec, x, y, groups, seed=0, grid=full, jobs=n_jobs)
+    return time.perf_counter() - start
+
+
+def jobs_default(repeats: int) -> None:
+    import subprocess
+    import sys
+
+    variants = ("default", "1", "2", "sklearn")
+    print("(j) train's default --jobs vs --jobs 1 / 2 vs plain sklearn (fresh process each)")
+    for model, (n_runs, per_run, _) in _JOBS_CASES.items():
+        times: dict[str, list[float]] = {v: [] for v in variants}
+        for _ in range(repeats):
+            for v in variants:
+                out = subprocess.run(
+                    [sys.executable, __file__, "--one-jobs", model, v],
+                    check=True, capture_output=True, text=True,
+                )  # fmt: skip
+                times[v].append(float(out.stdout.split()[-1]))
+        med = {v: statistics.median(t) for v, t in times.items()}
+        cells = "  ".join(
+            f"{v if v in ('default', 'sklearn') else '--jobs ' + v} {med[v]:5.2f} s "
+            f"({min(times[v]):.2f}-{max(times[v]):.2f})"
+            for v in variants
+        )
+        print(f"    {model} {n_runs * per_run:5d} rows: {cells}  "
+              f"default/sklearn {med['default'] / med['sklearn']:.2f}x")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--parts", default="s,a,b", help="which of (s), (a), (b) to run")
+    parser.add_argument("--parts", default="s,a,b,j", help="which of (s), (a), (b), (j) to run")
+    parser.add_argument("--one-jobs", nargs=2, help=argparse.SUPPRESS)  # (j)'s child process
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--only-fast", action="store_true", help="(s) without the full grids")
     args = parser.parse_args()
+    if args.one_jobs:
+        print(f"{_one_jobs_fit(*args.one_jobs):.4f}")
+        return
     parts = args.parts.split(",")
     if "s" in parts:
         selection_speed(args.repeats, args.jobs, args.only_fast)
@@ -222,6 +290,8 @@ def main() -> None:
         grid_scale(args.repeats)
     if "b" in parts:
         large()
+    if "j" in parts:
+        jobs_default(args.repeats)
 
 
 if __name__ == "__main__":

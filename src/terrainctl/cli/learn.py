@@ -96,7 +96,9 @@ def train(
     jobs: Annotated[
         int | None,
         typer.Option(
-            "--jobs", help="Fits run in parallel (default: all cores).", show_default=False
+            "--jobs",
+            help="Fits run in parallel (default: all cores; threads under 2,000 rows).",
+            show_default=False,
         ),
     ] = None,
     search: Annotated[
