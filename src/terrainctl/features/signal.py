@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.features.tactile import check_windows
+
 STATS = ("mean", "std", "min", "max", "rms", "q05", "q25", "q50", "q75", "q95", "skew", "kurt")
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)
 SPECTRAL = ("centroid", "entropy", "rolloff")
@@ -33,14 +35,8 @@ Array = NDArray[np.float64]
 
 
 def _check(windows: Any, min_samples: int = 2) -> Array:
-    x = np.asarray(windows, dtype=np.float64)
-    if x.ndim != 3:
-        msg = f"windows must have shape (W, C, N), got {x.shape}"
-        raise ValueError(msg)
-    if x.shape[2] < min_samples:
-        msg = f"windows of {x.shape[2]} samples are too short (need >= {min_samples})"
-        raise ValueError(msg)
-    return x
+    """``windows`` as float64 (W, C, N), checked as the tactile extractors check theirs."""
+    return np.asarray(check_windows(windows, min_samples), dtype=np.float64)
 
 
 def _flat(x: Array, std: Array) -> NDArray[np.bool_]:

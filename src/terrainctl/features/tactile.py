@@ -24,7 +24,8 @@ STATS = ("var", "skew", "kurt", "m5")
 BLOCK_BYTES = 1 << 20  # float64 bytes of windows processed at once: the block stays in cache
 
 
-def _check(windows: NDArray[np.floating], min_samples: int) -> NDArray[np.floating]:
+def check_windows(windows: NDArray[np.floating], min_samples: int) -> NDArray[np.floating]:
+    """``windows`` as an array of shape (W, C, N) with N >= ``min_samples`` (else ValueError)."""
     x = np.asarray(windows)
     if x.ndim != 3:
         msg = f"windows must have shape (W, C, N), got {x.shape}"
@@ -54,7 +55,7 @@ def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     Returns (features (W, 4·C) ordered channel by channel as :data:`STATS`, valid (W,));
     ``valid`` is all True (a constant channel has skewness and kurtosis 0), kept for callers.
     """
-    x = _check(windows, 2)
+    x = check_windows(windows, 2)
     out = np.empty((len(x), 4 * x.shape[1]), dtype=np.float64)
     valid = np.empty(len(x), dtype=np.bool_)
     for rows, block in _blocks(x):
@@ -83,7 +84,7 @@ def _stats_block(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[n
 
 def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
     """Per channel ``|FFT|`` bins 1..``bins`` → (W, bins·C), channel by channel."""
-    x = _check(windows, 2 * bins + 1)
+    x = check_windows(windows, 2 * bins + 1)
     out = np.empty((len(x), bins * x.shape[1]), dtype=np.float64)
     for rows, block in _blocks(x):
         spectrum = np.fft.rfft(block, axis=2)[:, :, 1 : bins + 1]

@@ -145,17 +145,9 @@ class Ros1Source(_Base):
         from rosbags.rosbag1 import Reader
 
         with Reader(self.path) as reader:
-            channels: dict[int, Channel] = {}
+            channels = self._channels(reader.connections)
             counts: dict[str, int] = {}
             for conn in reader.connections:
-                channels[conn.id] = Channel(
-                    id=conn.id,
-                    topic=conn.topic,
-                    msgtype=normalize_msgtype(conn.msgtype),
-                    encoding="ros1",
-                    msgdef=conn.msgdef.data,
-                    msgdef_format="msg" if conn.msgdef.data else "",
-                )
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
             self.index_counts = counts
             try:
