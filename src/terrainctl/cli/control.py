@@ -156,8 +156,8 @@ def _locomotion_chart(name: str, output: Path, as_json: bool) -> None:
         highlight=False,
     )
     for note in notes:
-        out.print(f"[yellow]{note}[/yellow]")
-    out.print(f"wrote {', '.join(doc['files'])} in {output}", highlight=False)
+        out.print(f"[yellow]{escape(note)}[/yellow]")
+    out.print(escape(f"wrote {', '.join(doc['files'])} in {output}"), highlight=False)
 
 
 @app.command()

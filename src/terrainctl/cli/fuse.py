@@ -103,7 +103,7 @@ def fuse(
         out.print(cal)
     out.print(_rules_table(result.rules, "rules"))
     if result.stacking and "skipped" in result.stacking:
-        out.print(f"stacking: not scored ({result.stacking['skipped']})", highlight=False)
+        out.print(escape(f"stacking: not scored ({result.stacking['skipped']})"), highlight=False)
     elif result.stacking:
         st = result.stacking
         out.print(

@@ -413,7 +413,8 @@ def evaluate(
         )
         if report.get("dropped_classes"):
             left = ", ".join(f"{c} ({n})" for c, n in report["dropped_classes"].items())
-            out.print(f"left out (the model was trained without them): {left}", highlight=False)
+            out.print(escape(f"left out (the model was trained without them): {left}"),
+                      highlight=False)  # fmt: skip
         if report.get("in_sample"):
             out.print(
                 f"[yellow]in-sample: {report['n_in_sample']} of {report['n_samples']} samples "
