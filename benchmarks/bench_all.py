@@ -364,8 +364,8 @@ def quadtree_rows(repeat: int, n: int) -> None:
 
 
 def cloud_rows(repeat: int, n: int) -> None:
+    from terrainctl.core.terrains import TERRAINS
     from terrainctl.features import cloud
-    from terrainctl.synthetic.terrains12 import TERRAINS
     from terrainctl.synthetic.walas12_vision import vision_spot
 
     clouds = [vision_spot(TERRAINS[k % len(TERRAINS)], session=0, spot=k, light="daylight",

@@ -1,4 +1,4 @@
-"""Throughput and memory of ``terrainctl.ingest`` beside the simplest code that does the job.
+"""Throughput and memory of ``terrainctl.stages.ingest`` beside the simplest code that does the job.
 
 Two workloads, generated once and cached under ``benchmarks/out/`` (git-ignored):
 
@@ -63,12 +63,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
 from terrainctl.io.dataset import content_sha256  # type: ignore[import-untyped, unused-ignore]
-from terrainctl.io.sources import (  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.io.logs.sources import (  # type: ignore[import-untyped, unused-ignore]
     ChunkMessages,
     open_source,
 )
+from terrainctl.stages.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
 
 BENCH_DIR = Path(__file__).resolve().parent
 OUT_DIR = BENCH_DIR / "out"
@@ -395,7 +395,7 @@ INGEST_CHILD = """
 import json, sys, time
 t0 = time.perf_counter()
 from pathlib import Path
-from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.stages.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
 t1 = time.perf_counter()
 summary = ingest(Path(sys.argv[1]), Path(sys.argv[2]), force=True)
 t2 = time.perf_counter()
@@ -417,7 +417,7 @@ t2 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "run_s": t2 - t1, "payload_bytes": total}))
 """
 
-IMPORT_CHILD = "import terrainctl.ingest"
+IMPORT_CHILD = "import terrainctl.stages.ingest"
 PASS_CHILD = "pass"
 # name -> (code, argv templates); measured in this order, reversed every other repeat.
 # {small} is the (b) depth bag, {large} the bag with n_images_large images.
@@ -1017,7 +1017,7 @@ def print_report(console: Console, results: dict[str, Any], summary: dict[str, A
         "raw_read": (f"(b') peak RSS, NonSeekingReader {n_small} images (ref.)", None),
         "raw_read_large": (f"(b') peak RSS, NonSeekingReader {n_large} images (ref.)",
                            summary["rss_raw_read_large_over_small"]),
-        "import_only": ("     peak RSS, python -c 'import terrainctl.ingest'", None),
+        "import_only": ("     peak RSS, python -c 'import terrainctl.stages.ingest'", None),
         "python_only": ("     peak RSS, python -c pass (measurement floor)", None),
     }  # fmt: skip
     for name, (label, growth) in labels.items():

@@ -8,7 +8,7 @@ terrainctl ingest``, ``features --window W`` (signal-window of each modality), t
 ``train FEAT --extractor signal-window@imu [--extractor signal-window@joints] --model auto
 --drop-small-classes --oof-probs OOF``. Its grouped score (the row ``CLI: train --model
 auto``) is read from the model card; so are the scores of every portfolio model (svm-rbf
-with the fast search, hgb, extra-trees, logistic, ridge: terrainctl.models through
+with the fast search, hgb, extra-trees, logistic, ridge: terrainctl.core.models through
 ``train``'s selection), each on train's StratifiedGroupKFold(5, shuffle, seed) folds. With
 ``--minirocket``, minirocket@each modality → ``train --model ridge`` the same way.
 
@@ -16,7 +16,7 @@ The baseline of ``realterrain/baseline.py`` (per-channel mean, std, skew, Pearso
 kurtosis, optionally plus |rfft| bins 1.., → StandardScaler → SVC(RBF, C = 10, gamma =
 scale)) is re-implemented here on the *same* windows (the OOF table's rows: the rows train
 fit on, their t_start_ns / t_end_ns), read from the same captures, and scored on the *same*
-folds: ``terrainctl.selection.cv_splits`` rebuilt on those rows, checked by re-scoring
+folds: ``terrainctl.core.model_selection.cv_splits`` rebuilt on those rows, checked by re-scoring
 logistic at its chosen parameters and matching the card's fold scores exactly.
 
 Columns: ``train folds`` mean fold accuracy on train's grouped folds (what the card
@@ -133,8 +133,8 @@ def groups_of(table: FeatureTable) -> NDArray[Any]:
 
 
 def pipeline(name: str, params: dict[str, Any], scaler: str, seed: int) -> Any:
-    """terrainctl's pipeline of ``name`` (terrainctl.models) at ``params``: what train scored."""
-    from terrainctl.models import build_pipeline, model_spec
+    """terrainctl's pipeline of ``name`` (core.models) at ``params``: what train scored."""
+    from terrainctl.core.models import build_pipeline, model_spec
 
     pipe = build_pipeline(model_spec(name), scaler=scaler, seed=seed)
     return pipe.set_params(**params)
@@ -184,7 +184,7 @@ def other_scores(model: Any, x: NDArray[np.float64], y: NDArray[Any], groups: ND
 
 def run_set(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
     """Every row of one data set: the CLI's auto and its portfolio, then the baseline."""
-    from terrainctl.selection import cv_splits
+    from terrainctl.core.model_selection import cv_splits
 
     spec, seed = SETS[name], args.seed
     features = prepare(name, args.data, args.work, args.minirocket)

@@ -34,8 +34,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from terrainctl.execution import DaskExecutor, Executor, Inline, LocalPool, joblib_on
-from terrainctl.featurize import extract_features  # type: ignore[import-untyped, unused-ignore]
-from terrainctl.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.stages.features import extract_features  # type: ignore[import-untyped, unused-ignore]
+from terrainctl.stages.ingest import ingest  # type: ignore[import-untyped, unused-ignore]
 
 OUT_DIR = Path(__file__).resolve().parent / "out"
 GENERATOR_VERSION = 1
@@ -266,8 +266,8 @@ def grid_search(n: int) -> list[dict[str, Any]]:
     from sklearn.base import clone
     from sklearn.model_selection import GroupKFold, ParameterGrid
 
-    from terrainctl.models import build_pipeline, model_spec
-    from terrainctl.selection import fit_model
+    from terrainctl.core.model_selection import fit_model
+    from terrainctl.core.models import build_pipeline, model_spec
 
     x, y, groups = samples(n)
     spec = model_spec("svm-rbf")

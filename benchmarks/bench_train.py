@@ -13,7 +13,7 @@ search, and a 20,000-sample table.
 
 (a) 360 samples × 168 features × 12 classes (seed 000's 30 training steps per terrain,
     Eq. 2's stat+Fourier vector), 60 runs of 6 steps: the default svm-rbf grid (LIBSVM's
-    110 points of C × gamma) with 5 grouped folds, through ``terrainctl.models.fit_model``
+    110 points of C × gamma) with 5 grouped folds, through ``terrainctl.core.models.fit_model``
     (grid + the final sigmoid-calibrated fit), side by side with scikit-learn's own
     ``GridSearchCV(SVC())`` over the same grid and folds (no calibration): medians and the
     ratio, alternating repeats.
@@ -86,8 +86,8 @@ def selection_speed(repeats: int, jobs: int, only_fast: bool) -> None:
     from sklearn.preprocessing import MinMaxScaler
     from sklearn.svm import SVC
 
-    from terrainctl.models import MODELS
-    from terrainctl.selection import cv_splits, fit_model
+    from terrainctl.core.model_selection import cv_splits, fit_model
+    from terrainctl.core.models import MODELS
 
     x, y, groups = _runs_table(85, 40, 2)
     held = np.isin(groups, np.unique(groups)[::5])  # every 5th run: 17 runs held out
@@ -154,8 +154,8 @@ def grid_scale(repeats: int) -> None:
     from sklearn.preprocessing import MinMaxScaler
     from sklearn.svm import SVC
 
-    from terrainctl.models import MODELS
-    from terrainctl.selection import cv_splits, fit_model
+    from terrainctl.core.model_selection import cv_splits, fit_model
+    from terrainctl.core.models import MODELS
 
     x, y, groups = _table(360, 0)
     spec = MODELS["svm-rbf"]
@@ -188,8 +188,8 @@ def grid_scale(repeats: int) -> None:
 def large() -> None:
     from sklearn.metrics import accuracy_score
 
-    from terrainctl.models import MODELS
-    from terrainctl.selection import fit_model
+    from terrainctl.core.model_selection import fit_model
+    from terrainctl.core.models import MODELS
 
     x, y, groups = _table(25_000, 1)
     rng = np.random.default_rng(1)
@@ -222,9 +222,9 @@ def _one_jobs_fit(model: str, variant: str) -> float:
     from sklearn.base import clone
     from sklearn.model_selection import cross_val_score
 
+    from terrainctl.core.model_selection import cv_splits, fit_model
+    from terrainctl.core.models import MODELS, build_pipeline
     from terrainctl.execution import fold_parallelism
-    from terrainctl.models import MODELS, build_pipeline
-    from terrainctl.selection import cv_splits, fit_model
 
     n_runs, per_run, grid = _JOBS_CASES[model]
     x, y, groups = _runs_table(n_runs, per_run, seed=0)

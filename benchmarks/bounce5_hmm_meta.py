@@ -20,8 +20,8 @@ import warnings
 
 import numpy as np
 
+from terrainctl.core.models import MODELS, build_pipeline
 from terrainctl.features.bounce import cycle_features
-from terrainctl.models import MODELS, build_pipeline
 from terrainctl.synthetic import bounce5
 
 

@@ -41,8 +41,8 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
+from terrainctl.core.terrains import ABBREV, TERRAINS
 from terrainctl.features.tactile import tactile_fft, tactile_stats
-from terrainctl.synthetic.terrains12 import ABBREV, TERRAINS
 from terrainctl.synthetic.walas12_tactile import tactile_run
 
 T0_NS = 1_700_000_000 * 10**9

@@ -54,7 +54,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
-from terrainctl.synthetic.terrains12 import ABBREV, TERRAINS
+from terrainctl.core.terrains import ABBREV, TERRAINS
 from terrainctl.synthetic.walas12_vision import FOCAL_PX, LIGHTS, RGB_H, RGB_W, vision_session
 
 F64 = NDArray[np.float64]

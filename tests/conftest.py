@@ -42,7 +42,7 @@ def expected(fixture_module: ModuleType) -> dict[str, list[dict[str, Any]]]:
 @pytest.fixture(scope="session")
 def fixture_captures(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The shipped fixture dataset ingested once (read-only for the tests)."""
-    from terrainctl.ingest import ingest
+    from terrainctl.stages.ingest import ingest
 
     out = tmp_path_factory.mktemp("captures")
     summary = ingest(DATASET, out)

@@ -12,8 +12,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.ingest import RECORDINGS_SCHEMA, ingest
 from terrainctl.io.tables import _column_array, _constant, table_from_pylist
+from terrainctl.stages.ingest import RECORDINGS_SCHEMA, ingest
 
 from .bags import STORE, wrench, write_bag
 
@@ -76,7 +76,7 @@ def test_a_fixed_layout_ingest_does_not_import_pandas(tmp_path: Path) -> None:
     # pandas, jsonschema, cv2, open3d, sklearn: none is needed to ingest WrenchStamped
     log = write_bag(tmp_path / "ft.mcap", [("/ft", WRENCH, wrench(i)) for i in range(50)])
     code = (
-        "import sys; from pathlib import Path; from terrainctl.ingest import ingest; "
+        "import sys; from pathlib import Path; from terrainctl.stages.ingest import ingest; "
         f"ingest(Path({str(log)!r}), Path({str(tmp_path / 'c')!r}), force=True); "
         f"ingest(Path({str(log)!r}), Path({str(tmp_path / 'c')!r}), force=True); "
         "print(sorted(m for m in ('pandas', 'jsonschema', 'cv2', 'open3d', 'sklearn', "
@@ -92,7 +92,7 @@ def test_a_fixed_layout_ingest_does_not_import_pandas(tmp_path: Path) -> None:
 def test_depth_is_stored_as_uint16_mm_and_read_back_as_the_same_metres(tmp_path: Path) -> None:
     from terrainctl.features.depth import confidence_filter_frames, quadtree_features
     from terrainctl.io.capture_reader import read_recording, read_recordings
-    from terrainctl.io.messages import depth_metres
+    from terrainctl.io.logs.messages import depth_metres
 
     from .bags import image
 

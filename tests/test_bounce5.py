@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from terrainctl.ingest import ingest
 from terrainctl.io.synth_writer import write_manifest, write_recording
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic import bounce5
 from terrainctl.synthetic import bounce_camera as cam
 from terrainctl.synthetic.streams import Stream, SynthRecording
@@ -220,7 +220,7 @@ def test_small_preset_ingests_with_expected_counts(tmp_path: Path) -> None:
 
 def test_cycles_per_run_and_runs_override_the_scale(tmp_path: Path) -> None:
     from terrainctl.errors import ConfigError
-    from terrainctl.synthesize import synth_dataset
+    from terrainctl.stages.synth_dataset import synth_dataset
 
     runs = bounce5.generate(0, "small", cycles_per_run=3, runs=2)
     first = next(runs)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from terrainctl.calibration import calibrate_cross_fitted, expected_calibration_error
+from terrainctl.core.calibration import calibrate_cross_fitted, expected_calibration_error
 from terrainctl.errors import ConfigError
 
 

@@ -115,7 +115,7 @@ def test_worker_killed_mid_ingest_gives_identical_output(
     from distributed import Client
 
     from terrainctl.execution import DaskExecutor
-    from terrainctl.ingest import ingest
+    from terrainctl.stages.ingest import ingest
 
     ds = tmp_path / "dataset"
     shutil.copytree(DATASET, ds)
@@ -201,7 +201,7 @@ def test_local_pool_worker_killed_mid_ingest_is_retried(tmp_path: Path) -> None:
     import psutil
 
     from terrainctl.execution import LocalPool
-    from terrainctl.ingest import ingest
+    from terrainctl.stages.ingest import ingest
 
     ds = tmp_path / "dataset"
     shutil.copytree(DATASET, ds)

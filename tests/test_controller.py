@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terrainctl.controller import normalise, speed_table
+from terrainctl.core.supervisor import normalise, speed_table
 from terrainctl.errors import ConfigError
 
 

@@ -11,8 +11,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from terrainctl.errors import ReaderError
-from terrainctl.ingest import ingest
 from terrainctl.io.dataset import discover
+from terrainctl.stages.ingest import ingest
 
 from .conftest import DATASET, recordings
 

@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.energy import energy_joules, run_energy
+from terrainctl.core.energy import energy_joules, run_energy
 from terrainctl.errors import DatasetError
 
 from .learn_tables import invoke

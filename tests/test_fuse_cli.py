@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from terrainctl.calibration import expected_calibration_error
+from terrainctl.core.calibration import expected_calibration_error
 from terrainctl.errors import DatasetError
-from terrainctl.evaluation import evaluate
-from terrainctl.fusing import BY_LABEL_FLAG, fuse
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
+from terrainctl.stages.evaluate import evaluate
+from terrainctl.stages.fuse import BY_LABEL_FLAG, fuse
 
 from .learn_tables import invoke
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from terrainctl.errors import ConfigError
-from terrainctl.fusion import (
+from terrainctl.core.fusion import (
     RULES,
     align_by_key,
     align_by_label,
@@ -16,6 +15,7 @@ from terrainctl.fusion import (
     decide,
     modality_subsets,
 )
+from terrainctl.errors import ConfigError
 
 # R=3 classifiers, n=2 samples, k=3 classes
 PROBS = np.array(

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from terrainctl.ingest import ingest
+from terrainctl.core.terrains import TERRAINS
 from terrainctl.io.synth_writer import write_manifest, write_recording
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic import gait_grid as gg
-from terrainctl.synthetic.terrains12 import TERRAINS
 
 A_B = np.array([0.0616, 0.0303, 9.8217])  # seed 000 §5.1
 V_DOWNS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)

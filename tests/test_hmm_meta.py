@@ -11,7 +11,7 @@ import skops.io as sio
 from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from terrainctl.hmm_meta import HMMMetaClassifier
+from terrainctl.core.hmm_meta import HMMMetaClassifier
 
 # each class visits prototypes a (+2) and b (-2) twice in four segments, in its own order:
 # per position two classes share a prototype, so one segment cannot tell them apart, and
@@ -62,7 +62,7 @@ def test_skops_round_trip_keeps_only_arrays_and_sklearn_parts() -> None:
     model = HMMMetaClassifier(segments=4, n_states=4, random_state=0).fit(x, y)
     data = sio.dumps(model)
     untrusted = sio.get_untrusted_types(data=data)
-    assert untrusted == ["terrainctl.hmm_meta.HMMMetaClassifier"]
+    assert untrusted == ["terrainctl.core.hmm_meta.HMMMetaClassifier"]
     loaded = sio.loads(data, trusted=untrusted)
     np.testing.assert_array_equal(loaded.predict(x), model.predict(x))
     assert model.transmat_.shape == (3, 4, 4) and model.emissionprob_.shape == (3, 4, 3)
@@ -145,7 +145,7 @@ def _rates(proba: np.ndarray, classes: np.ndarray, labels: np.ndarray, runs: np.
 def test_hmm_meta_beats_its_parts_and_the_best_single_cycle_classifier_on_bounce5() -> None:
     """Seed 001 §V-B: QDA 83 % per cycle; the meta-classifier 84 %, 90 % over three cycles.
     Held out by run (runs 6-7 of each terrain and gait), the train pipelines (minmax)."""
-    from terrainctl.models import MODELS, build_pipeline
+    from terrainctl.core.models import MODELS, build_pipeline
 
     d = _bounce5_cycles(runs=8, n_cycles=9)
     test = np.array([int(r.rsplit("-", 1)[1]) >= 6 for r in d["run"]])

@@ -11,9 +11,9 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.signal import find_peaks
 
-from terrainctl.ingest import ingest
 from terrainctl.io.synth_writer import write_manifest, write_recording
 from terrainctl.io.tables import confidence_array, row_array
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic import ds325
 from terrainctl.synthetic.hybrid5 import (
     CLASSES,

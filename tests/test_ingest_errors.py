@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from terrainctl.errors import ConfigError, DatasetError, MessageError, ReaderError
-from terrainctl.ingest import ingest
+from terrainctl.stages.ingest import ingest
 
 from .bags import image, wrench, write_bag
 from .conftest import DATASET, recordings

@@ -8,9 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terrainctl.des import chart_generator, properties
-from terrainctl.errors import ConfigError
-from terrainctl.locomotion import (
+from terrainctl.core.locomotion import (
     OPERATOR_RESUME,
     LocomotionChart,
     chart_events,
@@ -20,7 +18,9 @@ from terrainctl.locomotion import (
     row_sum_step,
     run_chart,
 )
-from terrainctl.locomotion_replay import parse_segments, resume_indices
+from terrainctl.core.supervisor_des import chart_generator, properties
+from terrainctl.errors import ConfigError
+from terrainctl.stages.simulate_chart import parse_segments, resume_indices
 
 from .learn_tables import invoke
 

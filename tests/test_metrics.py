@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sklearn.metrics import accuracy_score, confusion_matrix, precision_recall_fscore_support
 
-from terrainctl.metrics import check_gates, compare_baseline, score
+from terrainctl.core.metrics import check_gates, compare_baseline, score
 
 Y_TRUE = np.array(list("aaaabbbccc"), dtype=object)
 Y_PRED = np.array(list("aabcbbaccb"), dtype=object)

@@ -7,9 +7,9 @@ import warnings
 import numpy as np
 import pytest
 
+from terrainctl.core.model_selection import cv_splits, fit_model
+from terrainctl.core.models import MODELS, build_pipeline, resolve_grid
 from terrainctl.errors import ConfigError
-from terrainctl.models import MODELS, build_pipeline, resolve_grid
-from terrainctl.selection import cv_splits, fit_model
 
 from .learn_tables import CLASSES, FEATURES, make_samples
 

@@ -10,10 +10,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from terrainctl.core.fusion import consecutive_windows
 from terrainctl.errors import ConfigError
-from terrainctl.evaluation import collapse_classes, multi_cycle
-from terrainctl.fusion import consecutive_windows
 from terrainctl.io.probs import ProbTable
+from terrainctl.stages.evaluate import collapse_classes, multi_cycle
 
 from .learn_tables import invoke, make_samples, write_feature_table
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from terrainctl.errors import InternalError, TerrainctlError
-from terrainctl.ingest import ingest
+from terrainctl.stages.ingest import ingest
 
 from .conftest import DATASET
 

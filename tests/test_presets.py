@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from terrainctl.ingest import ingest
-from terrainctl.synthesize import synth_dataset
+from terrainctl.stages.ingest import ingest
+from terrainctl.stages.synth_dataset import synth_dataset
 from terrainctl.synthetic import PRESETS
 
 

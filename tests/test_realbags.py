@@ -25,8 +25,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from terrainctl.errors import TerrainctlError
-from terrainctl.ingest import RECORDINGS_FILE, ingest
-from terrainctl.io.sources import open_source
+from terrainctl.io.logs.sources import open_source
+from terrainctl.stages.ingest import RECORDINGS_FILE, ingest
 
 pytestmark = pytest.mark.realbags
 

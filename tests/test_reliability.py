@@ -166,7 +166,7 @@ def test_keep_going_ingests_every_other_recording(
 def test_unexpected_exception_is_internal_error_70(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from terrainctl.io import messages
+    from terrainctl.io.logs import messages
 
     real = messages.wrench_row
 
@@ -242,7 +242,7 @@ def test_sparse_mcap_fails_on_the_first_zero_opcode(
         stream.truncate(256 * 2**20)  # 256 MiB of zeros: 30 million 9-byte opcode-0 records
         stream.seek(0, os.SEEK_END)
         stream.write(magic)
-    monkeypatch.setattr("terrainctl.ingest.content_sha256", lambda path: "0" * 64)
+    monkeypatch.setattr("terrainctl.stages.ingest.content_sha256", lambda path: "0" * 64)
     code, _, err = cli(["ingest", sparse, "-o", tmp_path / "o"], capsys, monkeypatch)
     assert code == 3
     assert "record at byte 8 has opcode 0x00, which MCAP reserves" in one_error_line(err)
@@ -489,10 +489,10 @@ def test_full_disk_keeps_the_previous_output(tmp_path: Path) -> None:
 KILLER = """
 import os, signal, sys
 from pathlib import Path
-import terrainctl.ingest
-from terrainctl.ingest import ingest
+import terrainctl.stages.ingest
+from terrainctl.stages.ingest import ingest
 
-terrainctl.ingest.COMMIT_EVERY_S = 0.0  # commit after every recording: a known kill point
+terrainctl.stages.ingest.COMMIT_EVERY_S = 0.0  # commit after every recording: a known kill point
 
 class KillAt:
     index = -1
@@ -583,7 +583,7 @@ def test_skipped_recordings_reach_the_model_card(
 
 
 def test_one_file_in_several_ranges_stays_several_rows(tmp_path: Path) -> None:
-    from terrainctl.ingest import ingest
+    from terrainctl.stages.ingest import ingest
 
     ds, out = tmp_path / "ds", tmp_path / "out"
     (ds / "sand").mkdir(parents=True)
@@ -600,7 +600,7 @@ def test_one_file_in_several_ranges_stays_several_rows(tmp_path: Path) -> None:
 def test_ctrl_c_during_ingest_commits_progress(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from terrainctl.io import capture
+    from terrainctl.io.logs import capture
 
     real, calls = capture.capture_log, []
 
@@ -610,7 +610,7 @@ def test_ctrl_c_during_ingest_commits_progress(
             raise KeyboardInterrupt
         return real(*args, **kwargs)
 
-    monkeypatch.setattr("terrainctl.ingest.capture_log", interrupted)
+    monkeypatch.setattr("terrainctl.stages.ingest.capture_log", interrupted)
     out = tmp_path / "out"
     code, _, err = cli(["ingest", DATASET, "-o", out, "--jobs", "1"], capsys, monkeypatch)
     assert code == 130 and "Traceback" not in err  # click's own Ctrl-C handling: "Aborted"

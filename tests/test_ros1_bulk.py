@@ -10,9 +10,9 @@ import pytest
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
-from terrainctl.ingest import ingest
-from terrainctl.io.records import ChunkMessages
-from terrainctl.io.sources import Ros1Source
+from terrainctl.io.logs.records import ChunkMessages
+from terrainctl.io.logs.sources import Ros1Source
+from terrainctl.stages.ingest import ingest
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "dataset" / "gravel"
 STORE = get_typestore(Stores.ROS1_NOETIC)
@@ -91,7 +91,7 @@ def test_ingest_of_the_bulk_path_equals_the_per_message_path(
 ) -> None:
     bag = interleaved_bag(tmp_path / "x.bag", "LZ4")
     ingest(bag, tmp_path / "bulk", force=True)
-    from terrainctl.io import ros1_chunks
+    from terrainctl.io.logs import ros1_chunks
 
     monkeypatch.setattr(ros1_chunks, "open_index", lambda reader: None)
     ingest(bag, tmp_path / "slow", force=True)

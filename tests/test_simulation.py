@@ -1,4 +1,4 @@
-"""The pure filters of terrainctl.simulation on hand-made streams: delays, glitches and HMM
+"""The pure filters of terrainctl.core.simulation on hand-made streams: delays, glitches and HMM
 posteriors known in advance (no CLI, no files)."""
 
 from __future__ import annotations
@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from hmmlearn.hmm import CategoricalHMM
 
-from terrainctl.errors import ConfigError
-from terrainctl.simulation import (
+from terrainctl.core.simulation import (
     confusion_pools,
     consecutive_filter,
     detection_delays,
@@ -22,6 +21,7 @@ from terrainctl.simulation import (
     switches,
     vote_filter,
 )
+from terrainctl.errors import ConfigError
 
 CLEAN = np.array([0] * 20 + [1] * 20, dtype=np.intp)
 

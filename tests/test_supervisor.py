@@ -5,8 +5,8 @@ from __future__ import annotations
 import faudes
 import pytest
 
-from terrainctl.controller import Supervisor, build_supervisor, state_name
-from terrainctl.des import (
+from terrainctl.core.supervisor import Supervisor, build_supervisor, state_name
+from terrainctl.core.supervisor_des import (
     STEP,
     forbidden_uncontrollable,
     plant_generator,
@@ -15,8 +15,8 @@ from terrainctl.des import (
     supervisor_generator,
     synthesise,
 )
+from terrainctl.core.terrains import ABBREV
 from terrainctl.errors import ConfigError
-from terrainctl.synthetic.terrains12 import ABBREV
 
 # 0.6: grit, wooden_boards (2); 0.7: artificial_grass, rocks, pvc_tiles (3);
 # 0.8: sand, pebbles, carpet_tiles (3) — 0.7 and 0.8 tie on size, the faster 0.8 is the default

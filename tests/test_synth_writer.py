@@ -9,9 +9,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.ingest import ingest
 from terrainctl.io.synth_writer import write_manifest, write_recording
 from terrainctl.io.tables import confidence_array, row_array
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic.streams import Stream, SynthRecording, stamps
 
 T0 = 1_700_000_000 * 10**9

@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from terrainctl import training
+from terrainctl.core.models import MODELS, build_pipeline
 from terrainctl.errors import ModelError
-from terrainctl.evaluation import evaluate
 from terrainctl.io.dataset import validate
 from terrainctl.io.feature_tables import names_sha256
 from terrainctl.io.model_store import card_path, load_model, save_model
 from terrainctl.io.probs import read_probs
-from terrainctl.models import MODELS, build_pipeline
+from terrainctl.stages import train
+from terrainctl.stages.evaluate import evaluate
 
 from .learn_tables import CLASSES, FEATURES, PARAMS, Samples, invoke, make_samples
 from .learn_tables import write_feature_table as write_table
@@ -42,8 +42,8 @@ class Trained:
     pipeline: Any
 
 
-def _train(features: Path, output: Path, **kwargs: Any) -> tuple[training.TrainSummary, Any]:
-    """training.train, also returning the fitted pipeline it handed to save_model."""
+def _train(features: Path, output: Path, **kwargs: Any) -> tuple[train.TrainSummary, Any]:
+    """train.train, also returning the fitted pipeline it handed to save_model."""
     saved: list[Any] = []
 
     def spy(model: Any, card: dict[str, Any], path: Path) -> Path:
@@ -51,8 +51,8 @@ def _train(features: Path, output: Path, **kwargs: Any) -> tuple[training.TrainS
         return save_model(model, card, path)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(training, "save_model", spy)
-        summary = training.train(
+        mp.setattr(train, "save_model", spy)
+        summary = train.train(
             [features], output, model="svm-rbf", grid=GRID, seed=0, folds=3, **kwargs
         )
     (pipeline,) = saved

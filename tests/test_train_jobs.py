@@ -8,7 +8,8 @@ from typing import Any
 
 import pytest
 
-from terrainctl import execution, selection
+from terrainctl import execution
+from terrainctl.core import model_selection
 
 from .learn_tables import invoke, make_samples
 from .learn_tables import write_feature_table as write_table
@@ -42,13 +43,13 @@ def test_default_jobs_fits_small_folds_on_threads_same_bytes(
     features = write_table(tmp_path / "features" / "t.parquet", make_samples(per_group=8))
     monkeypatch.setattr(execution, "default_jobs", lambda: 2)
     seen: list[tuple[int, str]] = []
-    fold_scores = selection._fold_scores
+    fold_scores = model_selection._fold_scores
 
     def spy(pipeline: Any, features: Any, y: Any, splits: Any, jobs: int) -> list[float]:
         seen.append((jobs, _backend()))
         return fold_scores(pipeline, features, y, splits, jobs)
 
-    monkeypatch.setattr(selection, "_fold_scores", spy)
+    monkeypatch.setattr(model_selection, "_fold_scores", spy)
     models = {}
     for label, jobs in {"default": [], "one": ["--jobs", "1"], "two": ["--jobs", "2"]}.items():
         seen.clear()

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from sklearn.base import BaseEstimator, ClassifierMixin
 
-from terrainctl import training
+from terrainctl.core.model_selection import _coarse, _neighbours, cv_splits, out_of_fold, select
+from terrainctl.core.models import MODELS, ModelSpec, build_pipeline
 from terrainctl.errors import ConfigError
 from terrainctl.io.dataset import validate
 from terrainctl.io.model_store import load_model
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
-from terrainctl.models import MODELS, ModelSpec, build_pipeline
-from terrainctl.selection import _coarse, _neighbours, cv_splits, out_of_fold, select
+from terrainctl.stages import train
 
 from .learn_tables import invoke, make_samples
 from .learn_tables import write_feature_table as write_table
@@ -28,7 +28,7 @@ def test_cached_kernel_scores_equal_plain_svc_folds() -> None:
     from sklearn.base import clone
     from sklearn.model_selection import cross_val_score
 
-    from terrainctl import kernel_cv
+    from terrainctl.core import kernel_cv
 
     s = make_samples(group_offset=0.5)
     y = s.labels.astype(str)
@@ -251,7 +251,7 @@ def test_auto_keeps_the_model_best_on_a_constructed_table(
     s.keys["recording_id"] = s.keys["group"].copy()
     s.keys["split"][:] = "train"
     features = write_table(tmp_path / "features" / "synthetic.parquet", s)
-    monkeypatch.setattr(training, "AUTO_PORTFOLIO", ("lda", "svm-rbf"))
+    monkeypatch.setattr(train, "AUTO_PORTFOLIO", ("lda", "svm-rbf"))
     model = tmp_path / "m.skops"
     code, stdout, message = invoke("train", features, "-o", model, "--model", "auto")
     assert code == 0, message

@@ -11,7 +11,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from terrainctl.synthetic.terrains12 import ABBREV, TERRAINS
+from terrainctl.core.terrains import ABBREV, TERRAINS
 from terrainctl.synthetic.walas12_tactile import (
     LEG,
     NOISE,

@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
-from terrainctl.ingest import ingest
+from terrainctl.core.terrains import TERRAINS
 from terrainctl.io.synth_writer import write_manifest, write_recording
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic.streams import Stream, SynthRecording
-from terrainctl.synthetic.terrains12 import TERRAINS
 from terrainctl.synthetic.walas12_surface import GRID_N, SURFACE, surface
 from terrainctl.synthetic.walas12_vision import (
     BF,

@@ -11,10 +11,10 @@ import pytest
 
 from terrainctl.errors import ConfigError
 from terrainctl.features.tactile import tactile_fft, tactile_stats
-from terrainctl.featurize import extract_features, load_params
-from terrainctl.ingest import ingest
 from terrainctl.io.feature_tables import names_sha256
 from terrainctl.io.synth_writer import write_manifest, write_recording
+from terrainctl.stages.features import extract_features, load_params
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic.streams import Stream, SynthRecording, stamps
 
 T0 = 1_600_000_000 * 10**9

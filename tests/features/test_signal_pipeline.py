@@ -12,10 +12,10 @@ from typer.testing import CliRunner
 
 from terrainctl.cli import app
 from terrainctl.errors import ConfigError
-from terrainctl.featurize import extract_features, load_params
-from terrainctl.ingest import ingest
 from terrainctl.io.feature_tables import join_tables, read_feature_table
 from terrainctl.io.synth_writer import write_manifest, write_recording
+from terrainctl.stages.features import extract_features, load_params
+from terrainctl.stages.ingest import ingest
 from terrainctl.synthetic.streams import Stream, SynthRecording, stamps
 
 T0 = 1_700_000_000 * 10**9

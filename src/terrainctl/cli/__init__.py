@@ -10,6 +10,9 @@ internal error (an unexpected exception: a bug; with ``--keep-going`` the other
 recordings are still ingested); 130 interrupted (Ctrl-C).
 
 Every path and message is printed literally (rich markup escaped), one line per error.
+
+May import: stages/ (one call per command), io/ for what it prints, and the rest; nothing
+imports cli/.
 """
 
 from __future__ import annotations
@@ -224,9 +227,9 @@ def ingest(
     Writes one Parquet table per modality and recording under OUTPUT/<modality>/ and
     OUTPUT/recordings.parquet with per-topic message counts checked against each file's index.
     """
-    from terrainctl.ingest import ingest as run_ingest
     from terrainctl.io.dataset import parse_topic_overrides
-    from terrainctl.io.routing import TOPIC_MODALITIES
+    from terrainctl.io.logs.routing import TOPIC_MODALITIES
+    from terrainctl.stages.ingest import ingest as run_ingest
 
     overrides = parse_topic_overrides(topic or [], TOPIC_MODALITIES)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -303,7 +306,7 @@ def synth_dataset(
 
     The files go through `terrainctl ingest` like real data.
     """
-    from terrainctl.synthesize import synth_dataset as run_synth
+    from terrainctl.stages.synth_dataset import synth_dataset as run_synth
 
     columns = (TextColumn("{task.description}"), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
@@ -379,7 +382,7 @@ def features(
     tactile-stats+fft, imu / joints: signal-window, depth: depth-quadtree, ...). See README
     for every extractor.
     """
-    from terrainctl.featurize import ensure_captures, extract_features, load_params
+    from terrainctl.stages.features import ensure_captures, extract_features, load_params
 
     if (window is not None and window <= 0) or (hop is not None and hop <= 0):
         raise typer.BadParameter("--window and --hop must be positive seconds")

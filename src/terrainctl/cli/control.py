@@ -53,14 +53,14 @@ def synth_controller(
     file and PNGs of the performance curves and of the automaton. With --chart hybrid5:
     the locomotion-mode state chart of seed 002 (locomotion.json, chart.gen, chart.png).
     """
-    from terrainctl.controlling import synth_controller as run
     from terrainctl.errors import ConfigError
+    from terrainctl.stages.synth_controller import synth_controller as run
 
     if chart is not None:
         _locomotion_chart(chart, output, as_json)
         return
     if energy is not None:
-        from terrainctl.controlling import synth_energy_controller
+        from terrainctl.stages.synth_controller import synth_energy_controller
 
         summary = synth_energy_controller(energy, output, events=events, initial=initial)
         _print_supervisor(summary, "least J/cm", events, output, as_json)
@@ -134,8 +134,8 @@ def _print_supervisor(summary: Any, what: str, events: str, output: Path, as_jso
 
 
 def _locomotion_chart(name: str, output: Path, as_json: bool) -> None:
-    from terrainctl.controlling import synth_locomotion
     from terrainctl.errors import ConfigError
+    from terrainctl.stages.synth_controller import synth_locomotion
 
     if name != "hybrid5":
         msg = f"--chart {name!r}: unknown (hybrid5 is the one chart: seed 002 Fig. 6)"
@@ -177,7 +177,7 @@ def energy(
     Current: the joint states' effort (A) summed over motors; distance, gait, cycles and
     voltage from the manifest params. The table feeds `synth-controller --energy`.
     """
-    from terrainctl.energizing import energy_table, write_energy
+    from terrainctl.stages.energy import energy_table, write_energy
 
     table = energy_table(captures, voltage=voltage, cycles=cycles)
     if output is not None:

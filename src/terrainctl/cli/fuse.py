@@ -63,7 +63,7 @@ def fuse(
     """Combine classifiers' probabilities by Kittler's rules (seed 000 Eqs. 5–8, Tables 2–4)."""
     from dataclasses import asdict
 
-    from terrainctl.fusing import fuse as run_fuse
+    from terrainctl.stages.fuse import fuse as run_fuse
 
     result = run_fuse(
         probs,

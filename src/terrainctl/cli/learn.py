@@ -153,7 +153,7 @@ def train(
     import os
 
     from terrainctl.execution import joblib_on
-    from terrainctl.training import train as run_train
+    from terrainctl.stages.train import train as run_train
 
     if folds < 2:
         msg = f"--folds {folds}: cross-validation needs at least 2 folds"
@@ -381,7 +381,7 @@ def evaluate(
 
     The gate line says which threshold failed and by how much: this is what CI calls.
     """
-    from terrainctl.evaluation import evaluate as run_evaluate
+    from terrainctl.stages.evaluate import evaluate as run_evaluate
 
     result = run_evaluate(
         sources,

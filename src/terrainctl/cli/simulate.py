@@ -107,7 +107,7 @@ def simulate(
     """
     from terrainctl.errors import ConfigError
     from terrainctl.io.controller_store import read_locomotion
-    from terrainctl.simulating import simulate as run
+    from terrainctl.stages.simulate import simulate as run
 
     chart = read_locomotion(controller)
     if chart is not None:
@@ -264,7 +264,7 @@ def _locomotion_replay(
     as_json: bool,
     route: Path | None,
 ) -> None:
-    from terrainctl.locomotion_replay import operator_script, replay_route_recording
+    from terrainctl.stages.simulate_chart import operator_script, replay_route_recording
 
     result = replay_route_recording(
         chart,

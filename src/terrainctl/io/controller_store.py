@@ -11,11 +11,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from terrainctl.controller import Supervisor
+from terrainctl.core.locomotion import LocomotionChart
+from terrainctl.core.supervisor import Supervisor
 from terrainctl.errors import OutputError
 from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.tables import atomic_path, write_bytes_atomic
-from terrainctl.locomotion import LocomotionChart
 
 # a DOT drawing above this many transitions is unreadable and slow to lay out
 DOT_LIMIT = 400

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
-from terrainctl.io.decode import ROS2_DISTROS
-from terrainctl.io.formats import LOG_SUFFIXES, sniff_format
+from terrainctl.io.logs.decode import ROS2_DISTROS
+from terrainctl.io.logs.formats import LOG_SUFFIXES, sniff_format
 
 MANIFEST_COLUMNS = ("file", "label", "start", "end", "split", "group")
 

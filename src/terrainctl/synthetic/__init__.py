@@ -2,6 +2,9 @@
 
 Each preset is a generator ``generate(seed, scale) -> Iterator[SynthRecording]``, listed
 in :data:`PRESETS`; :mod:`terrainctl.io.synth_writer` writes what it yields as log files.
+
+May import: core/ (the papers' terrain names) and :mod:`terrainctl.errors`. Never io/,
+stages/ or cli/: the real pipeline does not depend on the simulated world.
 """
 
 from __future__ import annotations

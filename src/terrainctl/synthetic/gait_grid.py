@@ -49,8 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.core.terrains import ABBREV, TERRAINS
 from terrainctl.synthetic.streams import Stream, SynthRecording, stamps
-from terrainctl.synthetic.terrains12 import ABBREV, TERRAINS
 
 RATE_HZ = 100.0  # AHRS output rate
 OMEGA_MAX = 2.38  # rad/s, HSR-5990TG maximum speed (§5.1)

@@ -18,8 +18,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from terrainctl.core.terrains import TERRAINS
 from terrainctl.synthetic.streams import SynthRecording
-from terrainctl.synthetic.terrains12 import TERRAINS
 from terrainctl.synthetic.walas12_tactile import tactile_run
 from terrainctl.synthetic.walas12_vision import vision_session
 

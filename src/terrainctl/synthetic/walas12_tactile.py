@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.core.terrains import TERRAINS
 from terrainctl.synthetic.streams import Stream, stamps
-from terrainctl.synthetic.terrains12 import TERRAINS
 
 RATE_HZ = 200.0  # F/T sampling rate (paper: 200 Hz)
 SAMPLES_PER_STEP = 400  # paper: 400 samples per robot step

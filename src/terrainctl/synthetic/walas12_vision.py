@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.core.terrains import TERRAINS
 from terrainctl.synthetic.streams import Stream, stamps
-from terrainctl.synthetic.terrains12 import TERRAINS
 from terrainctl.synthetic.walas12_surface import (
     GRID_DX,
     GRID_N,

@@ -1,7 +1,7 @@
 """Raw message sources: one reader per container, yielding undecoded messages.
 
 Every reader is a context manager whose :meth:`messages` yields :class:`RawMessage` records
-in file order; decoding is a separate step (:mod:`terrainctl.io.decode`). After the
+in file order; decoding is a separate step (:mod:`terrainctl.io.logs.decode`). After the
 messages are exhausted, :attr:`index_counts` holds the per-topic counts the container's own
 index or metadata claims, so the caller can prove nothing was dropped.
 
@@ -22,8 +22,8 @@ from typing import Any, Self
 import numpy as np
 
 from terrainctl.errors import ReaderError
-from terrainctl.io.formats import Format, detect_format
-from terrainctl.io.mcap_chunks import (
+from terrainctl.io.logs.formats import Format, detect_format
+from terrainctl.io.logs.mcap_chunks import (
     OP_CHANNEL,
     OP_CHUNK,
     OP_MESSAGE,
@@ -35,7 +35,7 @@ from terrainctl.io.mcap_chunks import (
     read_records,
     walk_chunk,
 )
-from terrainctl.io.records import Channel, ChunkMessages, RawMessage, normalize_msgtype
+from terrainctl.io.logs.records import Channel, ChunkMessages, RawMessage, normalize_msgtype
 
 
 class _Base(ABC):
@@ -99,7 +99,7 @@ class Ros1Source(_Base):
     def _items(self) -> Iterator[RawMessage | ChunkMessages]:
         from rosbags.rosbag1 import Reader
 
-        from terrainctl.io.ros1_chunks import open_index
+        from terrainctl.io.logs.ros1_chunks import open_index
 
         reader = Reader(self.path)
         index = open_index(reader)
@@ -127,7 +127,7 @@ class Ros1Source(_Base):
 
     def _bulk_items(self, index: Any) -> Iterator[RawMessage | ChunkMessages]:
         """Messages in ``Reader.messages()`` order, a chunk's run at a time (ros1_chunks)."""
-        from terrainctl.io.ros1_chunks import batches
+        from terrainctl.io.logs.ros1_chunks import batches
 
         reader = index.reader
         channels = self._channels(reader.connections)

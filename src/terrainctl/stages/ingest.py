@@ -40,7 +40,6 @@ import pyarrow.parquet as pq
 
 from terrainctl import __version__
 from terrainctl.errors import InternalError, OutputError, TerrainctlError
-from terrainctl.io.capture import CaptureResult, capture_log, describe_error, message_counts
 from terrainctl.io.dataset import (
     DatasetConfig,
     RecordingSpec,
@@ -49,7 +48,8 @@ from terrainctl.io.dataset import (
     load_config,
     recording_id,
 )
-from terrainctl.io.formats import Format, detect_format
+from terrainctl.io.logs.capture import CaptureResult, capture_log, describe_error, message_counts
+from terrainctl.io.logs.formats import Format, detect_format
 from terrainctl.io.output_lock import output_lock, remove_stale_temp
 from terrainctl.io.tables import (
     MODALITIES,
@@ -207,7 +207,7 @@ def _capture(
 
     try:
         if fmt is Format.PARQUET:
-            from terrainctl.io.parquet_input import capture_parquet  # pyarrow.compute
+            from terrainctl.io.logs.parquet_input import capture_parquet  # pyarrow.compute
 
             result = capture_parquet(spec, config, open_writer)
         else:

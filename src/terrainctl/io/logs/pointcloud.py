@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrainctl.errors import MessageError
-from terrainctl.io.messages import integer
+from terrainctl.io.logs.messages import integer
 
 # sensor_msgs/PointField datatype → numpy kind
 POINTFIELD_TYPES: dict[int, str] = {

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from terrainctl.core.locomotion import LocomotionChart, locomotion_summary, row_sum_step, run_chart
+from terrainctl.core.simulation import detection_delays, switches
 from terrainctl.errors import ConfigError, DatasetError
-from terrainctl.locomotion import LocomotionChart, locomotion_summary, row_sum_step, run_chart
-from terrainctl.simulation import detection_delays, switches
 
 STAIR_MODES = ("stair_ascent", "stair_descent")
 
@@ -97,9 +97,9 @@ def replay_route_recording(
 ) -> dict[str, Any]:
     """Classify, filter and run the chart over every route recording of ``captures``;
     ``operator``: the scripted times (s) of the operator's event (None: simulated)."""
-    from terrainctl.evaluation import predict_probs
     from terrainctl.io.capture_reader import read_recording
-    from terrainctl.simulating import Classifier, apply_filter, classifier_from_probs
+    from terrainctl.stages.evaluate import predict_probs
+    from terrainctl.stages.simulate import Classifier, apply_filter, classifier_from_probs
 
     probs = predict_probs(model, features)
     held_out = classifier_from_probs(probs)  # confusion of the non-route rows, for --filter hmm

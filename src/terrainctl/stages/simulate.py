@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 
-from terrainctl.controller import Supervisor
+from terrainctl.core.supervisor import Supervisor
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.controller_store import read_controller
 from terrainctl.io.dataset import read_document
@@ -30,7 +30,7 @@ from terrainctl.io.tables import write_table_atomic
 if TYPE_CHECKING:
     from terrainctl.execution import Executor
 
-from terrainctl.simulation import (
+from terrainctl.core.simulation import (
     confusion_pools,
     consecutive_filter,
     detection_delays,
@@ -106,7 +106,7 @@ def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, An
 def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
     """Pools and runs from a probability table's labelled test rows; a table without a
     test split is refused (its predictions include training rows) unless allowed."""
-    from terrainctl.evaluation import select_split
+    from terrainctl.stages.evaluate import select_split
 
     probs, split = select_split(probs, "auto")
     if split != "test" and not allow_in_sample:
@@ -468,8 +468,8 @@ def simulate(
     if confusion is not None:
         clf = classifier_from_report(confusion)
     else:
-        from terrainctl.evaluation import predict_probs
         from terrainctl.io.probs import read_probs
+        from terrainctl.stages.evaluate import predict_probs
 
         table = predict_probs(model, features or []) if model is not None else read_probs(probs)  # type: ignore[arg-type]
         clf = classifier_from_probs(table, allow_in_sample=allow_in_sample)

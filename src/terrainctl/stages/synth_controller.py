@@ -3,8 +3,8 @@
 Trials come from an ``accel-trial`` feature table (its captures supply each trial's
 ``v_lift`` / ``v_down`` from the manifest's params), or from a captures folder / raw
 gait-grid dataset (the extractor runs first, cached). Eq. 9 picks each terrain's speed,
-:func:`terrainctl.controller.build_supervisor` the automaton, :mod:`terrainctl.des` checks
-and synthesises it with libFAUDES.
+:func:`terrainctl.core.supervisor.build_supervisor` the automaton,
+:mod:`terrainctl.core.supervisor_des` checks and synthesises it with libFAUDES.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from terrainctl import __version__
-from terrainctl.controller import SpeedTable, Supervisor, build_supervisor, speed_tables
-from terrainctl.des import Synthesis, synthesise
+from terrainctl.core.supervisor import SpeedTable, Supervisor, build_supervisor, speed_tables
+from terrainctl.core.supervisor_des import Synthesis, synthesise
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.controller_store import DOT_LIMIT, write_controller_json, write_generator
 from terrainctl.io.feature_tables import FeatureTable, read_feature_table
@@ -56,7 +56,7 @@ def load_trials(
         table = read_feature_table(source)
         captures = find_captures(source, captures, "the trials' v_lift / v_down")
     else:
-        from terrainctl.featurize import ensure_captures, extract_features
+        from terrainctl.stages.features import ensure_captures, extract_features
 
         captures = ensure_captures(source, cache, keep_going=keep_going)
         summary = extract_features(captures, cache, extractors=["accel-trial"], reuse=True)
@@ -105,7 +105,7 @@ def synth_controller(
     keep_going: bool = False,
 ) -> ControllerSummary:
     """Build, check and write the controller directory."""
-    from terrainctl.synthetic.terrains12 import ABBREV
+    from terrainctl.core.terrains import ABBREV
 
     if axis not in ("x", "y", "z"):
         msg = f"--axis {axis!r}: use x, y or z"
@@ -209,7 +209,7 @@ def synth_energy_controller(
 ) -> ControllerSummary:
     """The supervisor that walks each terrain in its cheapest gait (least J/cm, seed 001
     Table V): states are gaits, events terrains; checked and synthesised like the speed one."""
-    from terrainctl.energizing import read_energy_choice
+    from terrainctl.stages.energy import read_energy_choice
 
     choice = read_energy_choice(energy)
     sup = build_supervisor(choice, events=events, initial=initial)
@@ -256,9 +256,9 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
 
     Returns the document and notes. The chart starts on wheels (``wheeled``).
     """
-    from terrainctl.des import chart_generator, properties
+    from terrainctl.core.locomotion import LocomotionChart, chart_events, chart_transitions
+    from terrainctl.core.supervisor_des import chart_generator, properties
     from terrainctl.io.controller_store import write_locomotion_json
-    from terrainctl.locomotion import LocomotionChart, chart_events, chart_transitions
 
     chart = LocomotionChart()
     transitions = chart_transitions(chart)

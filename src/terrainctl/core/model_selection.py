@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.core.models import ModelSpec, build_pipeline, resolve_grid
 from terrainctl.errors import ConfigError
-from terrainctl.models import ModelSpec, build_pipeline, resolve_grid
 
 Splits = list[tuple[NDArray[np.intp], NDArray[np.intp]]]
 PROTOCOLS = ("grouped", "stratified")
@@ -209,7 +209,7 @@ def _score_points(
     """Fold scores of each point (None: this point cannot be fit; the reason is appended)."""
     from sklearn.base import clone
 
-    from terrainctl import kernel_cv
+    from terrainctl.core import kernel_cv
 
     if kernel_cv.applies(base, points, len(y)):
         with _quiet_fit():
@@ -488,7 +488,7 @@ def repeated_splits(
     from sklearn.metrics import recall_score
     from sklearn.model_selection import GroupShuffleSplit, StratifiedShuffleSplit
 
-    from terrainctl.fusion import combine, consecutive_windows
+    from terrainctl.core.fusion import combine, consecutive_windows
 
     if repeats < 1 or not 0 < test_size < 1:
         msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"

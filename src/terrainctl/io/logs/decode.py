@@ -3,7 +3,7 @@
 Definitions stored in the file win; a file that stores none (old rosbag2 sqlite3 bags) is
 decoded with the default typestore of a ROS distribution (``--ros-distro``). JSON-encoded
 MCAP channels are parsed into attribute-access namespaces with the same field names, so
-the converters in :mod:`terrainctl.io.messages` see one shape whatever the encoding.
+the converters in :mod:`terrainctl.io.logs.messages` see one shape whatever the encoding.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
     from rosbags.typesys.store import Typestore
 
-    from terrainctl.io.records import Channel
+    from terrainctl.io.logs.records import Channel
 
 ROS2_DISTROS = ("humble", "iron", "jazzy", "kilted", "foxy", "galactic")
 

@@ -17,8 +17,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from terrainctl.errors import ReaderError
-from terrainctl.io.capture import CaptureResult, TopicCount
 from terrainctl.io.dataset import DatasetConfig, RecordingSpec
+from terrainctl.io.logs.capture import CaptureResult, TopicCount
 from terrainctl.io.tables import MODALITY_FIELDS, TableWriter
 
 REQUIRED: dict[str, tuple[str, ...]] = {

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from terrainctl.controller import Supervisor
+from terrainctl.core.supervisor import Supervisor
 
 STEP = "step"
 

@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 
 from terrainctl.errors import MessageError, ReaderError, TerrainctlError
-from terrainctl.io import messages as conv
 from terrainctl.io.dataset import DatasetConfig, RecordingSpec
-from terrainctl.io.decode import Decoder
-from terrainctl.io.formats import Format
-from terrainctl.io.records import Channel, ChunkMessages, RawMessage
-from terrainctl.io.routing import (
+from terrainctl.io.logs import messages as conv
+from terrainctl.io.logs.decode import Decoder
+from terrainctl.io.logs.formats import Format
+from terrainctl.io.logs.records import Channel, ChunkMessages, RawMessage
+from terrainctl.io.logs.routing import (
     TYPE_MODALITY,
     BulkHandler,
     CloudHandler,
@@ -26,7 +26,7 @@ from terrainctl.io.routing import (
     RgbHandler,
     RowHandler,
 )
-from terrainctl.io.sources import open_source
+from terrainctl.io.logs.sources import open_source
 from terrainctl.io.tables import TableWriter
 
 Advance = Callable[[int, int | None], None]

@@ -20,6 +20,16 @@ from typing import Any
 import numpy as np
 
 from terrainctl import __version__
+from terrainctl.core.metrics import score
+from terrainctl.core.model_selection import (
+    Selection,
+    fit_model,
+    groups_per_class,
+    out_of_fold,
+    repeated_splits,
+    select,
+)
+from terrainctl.core.models import AUTO_PORTFOLIO, ModelSpec, model_spec
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.execution import fold_parallelism
 from terrainctl.io.feature_tables import (
@@ -32,16 +42,6 @@ from terrainctl.io.feature_tables import (
 )
 from terrainctl.io.model_store import save_model
 from terrainctl.io.probs import ProbTable, write_probs
-from terrainctl.metrics import score
-from terrainctl.models import AUTO_PORTFOLIO, ModelSpec, model_spec
-from terrainctl.selection import (
-    Selection,
-    fit_model,
-    groups_per_class,
-    out_of_fold,
-    repeated_splits,
-    select,
-)
 
 
 @dataclass
@@ -106,7 +106,7 @@ def _from_directory(
             msg = f"{source}: no {missing[0]}.parquet; compute it with `terrainctl features`"
             raise DatasetError(msg)
         return [read_feature_table(source / f"{e}.parquet") for e in extractors]
-    from terrainctl.featurize import ensure_captures, extract_features
+    from terrainctl.stages.features import ensure_captures, extract_features
 
     captures = ensure_captures(source, cache, keep_going=keep_going)
     summaries = extract_features(captures, cache, extractors=extractors, params=params, reuse=True)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from terrainctl.energy import run_energy
+from terrainctl.core.energy import run_energy
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.capture_reader import read_recording, read_recordings
 from terrainctl.io.tables import write_table_atomic

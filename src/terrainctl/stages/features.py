@@ -234,7 +234,7 @@ def ensure_captures(
     """
     if (source / "recordings.parquet").is_file():
         return source
-    from terrainctl.ingest import ingest
+    from terrainctl.stages.ingest import ingest
 
     cache = out / ".captures"
     summary = ingest(source, cache, keep_going=True, executor=executor)

@@ -3,7 +3,7 @@
 Samples are paired by shared ``sample_id`` (``key``), by nearest time within the same
 recording (``nearest``), or — only to reproduce tables of papers whose modalities were
 recorded separately — by position within each true class (``by-label``), which the
-report flags. Each rule of :mod:`terrainctl.fusion` is scored on the paired samples, and
+report flags. Each rule of :mod:`terrainctl.core.fusion` is scored on the paired samples, and
 beside them a learned combiner, ``stacking``: logistic regression over the classifiers'
 log-probabilities, scored out of fold (folds grouped by run where every class has two);
 ``subsets`` scores every modality subset (seed 000 Tables 3–4, a modality-dropout
@@ -19,9 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.errors import ConfigError, DatasetError
-from terrainctl.evaluation import select_split
-from terrainctl.fusion import (
+from terrainctl.core.fusion import (
     RULES,
     align_by_key,
     align_by_label,
@@ -30,8 +28,10 @@ from terrainctl.fusion import (
     decide,
     modality_subsets,
 )
+from terrainctl.core.metrics import score
+from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
-from terrainctl.metrics import score
+from terrainctl.stages.evaluate import select_split
 
 ALIGNS = ("key", "nearest", "by-label")
 LEARNED = ("stacking",)
@@ -205,7 +205,7 @@ def stack(
     """
     from sklearn.linear_model import LogisticRegression
 
-    from terrainctl.selection import cv_splits, groups_per_class
+    from terrainctl.core.model_selection import cv_splits, groups_per_class
 
     y = np.asarray(paired.labels, dtype=str)
     groups = np.asarray(paired.groups[0], dtype=object)
@@ -336,7 +336,7 @@ def fuse(
 
 def _calibrate(paired: Paired, method: str, seed: int) -> dict[str, dict[str, float]]:
     """Recalibrate each modality cross-fitted by group; ECE before and after."""
-    from terrainctl.calibration import calibrate_cross_fitted, expected_calibration_error
+    from terrainctl.core.calibration import calibrate_cross_fitted, expected_calibration_error
 
     index = {c: i for i, c in enumerate(paired.classes)}
     y = np.array([index[label] for label in paired.labels], dtype=np.intp)

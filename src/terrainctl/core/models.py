@@ -6,7 +6,7 @@ hyper-parameters on the plain decisions; the saved model wraps the chosen estima
 :class:`~sklearn.calibration.CalibratedClassifierCV` (sigmoid, grouped inner folds,
 ``ensemble=False``), so its probabilities are Platt-calibrated on held-out groups.
 
-Selection (folds, grid, fit, repeated splits) lives in :mod:`terrainctl.selection`.
+Selection (folds, grid, fit, repeated splits) lives in :mod:`terrainctl.core.model_selection`.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def _mlp_adam(seed: int) -> Any:
 
 
 def _hmm_meta(seed: int) -> Any:
-    from terrainctl.hmm_meta import HMMMetaClassifier
+    from terrainctl.core.hmm_meta import HMMMetaClassifier
 
     return HMMMetaClassifier(random_state=seed)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from terrainctl.io.mcap_chunks import MessageBatch
+from terrainctl.io.logs.mcap_chunks import MessageBatch
 
 
 def normalize_msgtype(name: str) -> str:
@@ -46,7 +46,7 @@ class RawMessage:
 
 @dataclass(frozen=True, slots=True)
 class ChunkMessages:
-    """The messages of one MCAP chunk as arrays (see :mod:`terrainctl.io.mcap_chunks`)."""
+    """The messages of one MCAP chunk as arrays (see :mod:`terrainctl.io.logs.mcap_chunks`)."""
 
     batch: MessageBatch
     channels: dict[int, Channel]

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.io.mcap_chunks import MessageBatch
+from terrainctl.io.logs.mcap_chunks import MessageBatch
 
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 

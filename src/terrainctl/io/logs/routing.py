@@ -19,11 +19,11 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from terrainctl.errors import MessageError
-from terrainctl.io import messages as conv
-from terrainctl.io.bulk import Batch, decode_batch, decode_fixed
-from terrainctl.io.decode import Decoder
-from terrainctl.io.pointcloud import cloud_points
-from terrainctl.io.records import Channel, RawMessage
+from terrainctl.io.logs import messages as conv
+from terrainctl.io.logs.bulk import Batch, decode_batch, decode_fixed
+from terrainctl.io.logs.decode import Decoder
+from terrainctl.io.logs.pointcloud import cloud_points
+from terrainctl.io.logs.records import Channel, RawMessage
 from terrainctl.io.tables import TableWriter
 
 TYPE_MODALITY: dict[str, str] = {
@@ -117,7 +117,7 @@ class Handler(ABC):
 
 
 class RowHandler(Handler):
-    """One row per message through a converter from :mod:`terrainctl.io.messages`."""
+    """One row per message through a converter from :mod:`terrainctl.io.logs.messages`."""
 
     def __init__(self, path: Path, decoder: Decoder, writer: TableWriter, func: Any) -> None:
         super().__init__(path, decoder, writer)

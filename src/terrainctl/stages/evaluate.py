@@ -14,13 +14,13 @@ from typing import Any
 import numpy as np
 
 from terrainctl import __version__
-from terrainctl.calibration import expected_calibration_error
+from terrainctl.core.calibration import expected_calibration_error
+from terrainctl.core.metrics import GATED, check_gates, compare_baseline, score
 from terrainctl.errors import ConfigError, DatasetError, ModelError
 from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
 from terrainctl.io.model_store import card_path, load_model, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
-from terrainctl.metrics import GATED, check_gates, compare_baseline, score
 
 
 @dataclass
@@ -70,8 +70,8 @@ def predict_probs(
     A model trained ``--label-with KEY`` gets its labels rebuilt the same way (from the
     captures' params) unless ``relabel`` is off (``--collapse`` scores terrain only).
     """
-    from terrainctl.training import load_sources
-    from terrainctl.training import relabel as with_params
+    from terrainctl.stages.train import load_sources
+    from terrainctl.stages.train import relabel as with_params
 
     model, card = load_model(model_path)
     extractors = [t["extractor"] for t in card["features"]["tables"]]
@@ -241,7 +241,7 @@ def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:
     cycles' log-likelihoods, seed 001's multi-cycle decision. Returns the table of windows
     and how many trailing samples no full window held.
     """
-    from terrainctl.fusion import combine, consecutive_windows
+    from terrainctl.core.fusion import combine, consecutive_windows
 
     if "recording_id" not in probs.keys or "t_start_ns" not in probs.keys:
         msg = (
