@@ -122,3 +122,41 @@ def test_energy_without_current_or_distance_is_a_clear_error(tmp_path: Path) -> 
     pq.write_table(pa.Table.from_pylist(rows), cap / "recordings.parquet")
     code, _, message = invoke("energy", cap)
     assert code == 2 and "distance_cm" in message
+
+
+def test_gait_cycles_and_the_deprecated_cycles(tmp_path: Path) -> None:
+    cap = _captures(tmp_path)
+    code, stdout, message = invoke("energy", cap, "--gait-cycles", "5", "--json")
+    assert code == 0, message
+    doc = json.loads(stdout)
+    assert set(doc) == {"cycles", "rows", "cheapest", "skipped"}
+    assert doc["cycles"] == 5.0 and doc["skipped"] == {}
+    by = {(r["terrain"], r["gait"]): r for r in doc["rows"]}
+    assert set(by[("sand", "g1")]) == {"terrain", "gait", "runs", "joules", "watts",
+                                       "joules_per_cm"}  # fmt: skip
+    # sand g1: 11 J over 2 cycles → 27.5 J for 5; J/cm does not depend on the cycles
+    assert by[("sand", "g1")]["joules"] == pytest.approx(27.5)
+    assert by[("sand", "g1")]["joules_per_cm"] == pytest.approx(1.1)
+    # the old spelling still works, with a one-line notice on stderr
+    code, old, notice = invoke("energy", cap, "--cycles", "5", "--json")
+    assert code == 0 and json.loads(old) == doc
+    assert notice.strip() == "warning: energy --cycles is deprecated; use --gait-cycles"
+    code, _, message = invoke("energy", cap, "--gait-cycles", "0")
+    assert code == 2 and message == "--gait-cycles 0.0: must be positive"
+    code, _, message = invoke("energy", cap, "--cycles", "-1")
+    assert code == 2 and message == "--cycles -1.0: must be positive"
+    code, help_text, _ = invoke("energy", "--help")
+    assert "--gait-cycles" in help_text and "--cycles " not in help_text
+
+
+def test_energy_table_to_json_is_the_written_table(tmp_path: Path) -> None:
+    from terrainctl.stages.energy import energy_table, read_energy_choice, write_energy
+
+    table = energy_table(_captures(tmp_path), cycles=3.0)
+    write_energy(table, tmp_path / "e.parquet")
+    assert pq.read_table(tmp_path / "e.parquet").to_pylist() == table.to_json()["rows"]
+    assert read_energy_choice(tmp_path / "e.parquet") == table.cheapest()
+    code, _, message = invoke(
+        "synth-controller", "--energy", tmp_path / "missing.parquet", "-o", tmp_path / "c"
+    )
+    assert code == 2 and message.startswith(f"--energy {tmp_path / 'missing.parquet'}: ")

@@ -67,3 +67,16 @@ def test_the_checker_sees_a_violation(tmp_path: Path) -> None:
     bad = tmp_path / "m.py"
     bad.write_text("def f():\n    from terrainctl.stages import train\n    import terrainctl.cli\n")
     assert [m for _, m in _imports(bad)] == ["terrainctl.stages", "terrainctl.cli"]
+
+
+def test_the_real_pipeline_reaches_the_simulated_world_only_to_write_it() -> None:
+    # stages/, core/ and io/ take nothing from synthetic/ (the terrain names the controller
+    # uses live in core/terrains) except the two modules that write a simulated dataset
+    allowed = {"io/synth_writer.py", "stages/synth_dataset.py"}
+    bad = []
+    for path in _modules():
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[0] in ("stages", "core", "io") and rel.as_posix() not in allowed:
+            bad += [f"{rel}:{line} imports {mod}" for line, mod in _imports(path)
+                    if _package(mod) == "synthetic"]  # fmt: skip
+    assert not bad, "; ".join(bad)

@@ -80,10 +80,11 @@ def test_false_locomotion_and_handovers_counted_by_hand() -> None:
     ]
     s = locomotion_summary(CHART, truth, states, rate_hz=2.0)
     # wrong non-transitional frames: index 1 (stop on level ground), 3 (wheeled on nontraversable)
-    assert s["false_locomotion_frames"] == 2 and s["false_locomotion_s"] == 1.0
-    assert s["false_locomotion_episodes"] == 2
-    assert s["manual_handovers"] == 2 and s["handovers_on_nontraversable"] == 1
-    assert s["transitions"] == 1
+    assert s.false_locomotion_frames == 2 and s.false_locomotion_s == 1.0
+    assert s.false_locomotion_episodes == 2
+    assert s.manual_handovers == 2 and s.handovers_on_nontraversable == 1
+    assert s.transitions == 1
+    assert s.manual_frames == 3 and s.manual_s == 1.5
 
 
 def test_stop_is_left_by_the_operator_not_by_the_next_decision() -> None:
@@ -228,3 +229,17 @@ def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
         "simulate", "--controller", tmp_path / "chart", "--model", tmp_path / "m.skops"
     )
     assert code == 2 and "--captures" in message
+
+
+def test_route_report_json_holds_the_locomotion_summary_inline() -> None:
+    from terrainctl.stages.simulate_chart import ChartReplay, RouteReport
+
+    truth = ["level_ground", "nontraversable", "nontraversable"]
+    loco = locomotion_summary(CHART, truth, ["wheeled", "wheeled", "stop"], rate_hz=2.0)
+    report = RouteReport("r.mcap", 3, 1.0, 2 / 3, 1.0, 1, loco, "scripted", 0, 0, 0)
+    doc = ChartReplay("vote", 3, 2.0, [report]).to_json()
+    assert set(doc) == {"filter", "window", "rate_hz", "routes"}
+    (route,) = doc["routes"]
+    assert route["manual_handovers"] == 1 and route["handovers_on_nontraversable"] == 1
+    assert route["false_locomotion_frames"] == 1 and route["manual_s"] == 0.5
+    assert "locomotion" not in route and route["recording"] == "r.mcap"

@@ -488,11 +488,12 @@ def test_route_not_toml(setup: dict[str, Path], tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("--window", "4"), "odd"),
-        (("--window", "0"), "at least 1"),
-        (("--filter", "consecutive", "--window", "0"), "at least 1"),
-        (("--filter", "median"), "unknown"),
-        (("--filter", "hmm", "--stickiness", "1.0"), "--stickiness"),
+        (("--window", "4"), "--window 4: even windows"),
+        (("--window", "0"), "--window 0: must be at least 1"),
+        (("--filter", "consecutive", "--window", "0"), "--window 0: must be at least 1"),
+        (("--filter", "median"), "--filter 'median': unknown"),
+        (("--filter", "hmm", "--stickiness", "1.0"), "--stickiness 1.0: must be between"),
+        (("--stream", "taped"), "--stream 'taped': unknown (use auto, recorded, drawn)"),
         (("--sweep-window", "7..1"), "--sweep-window"),
         (("--sweep-window", "x"), "--sweep-window"),
         (("--sweep-window", "2..2"), "no odd window"),
@@ -504,6 +505,7 @@ def test_route_not_toml(setup: dict[str, Path], tmp_path: Path) -> None:
         "zero-run",
         "filter",
         "stickiness",
+        "stream",
         "reversed",
         "garbage",
         "no-odd",
@@ -513,7 +515,7 @@ def test_route_not_toml(setup: dict[str, Path], tmp_path: Path) -> None:
 def test_bad_options(setup: dict[str, Path], args: tuple[str, ...], message: str) -> None:
     code, text = _run(setup, "--probs", setup["probs"], *args)
     assert code == 2
-    assert message in text
+    assert text.startswith(message) if message.startswith("--") else message in text
 
 
 def test_classifier_sources(setup: dict[str, Path], tmp_path: Path) -> None:
@@ -637,7 +639,7 @@ def test_recorded_stream_is_the_default_and_the_sweep_shows_both(
         "simulate", "--controller", setup["controller"], "--route", setup["route"],
         "--probs", setup["probs"], "--stream", "recorded",
     )  # fmt: skip
-    assert code == 2 and "--stream drawn" in message
+    assert code == 2 and message.startswith("--stream recorded:") and "drawn stream" in message
 
 
 def test_a_table_without_a_test_split_is_refused_or_flagged(
@@ -656,3 +658,32 @@ def test_a_table_without_a_test_split_is_refused_or_flagged(
         "--probs", probs, "--in-sample",
     )  # fmt: skip
     assert code == 0 and "IN-SAMPLE" in stdout and "IN-SAMPLE" in message
+
+
+def test_result_to_json_is_what_simulate_json_prints(
+    setup: dict[str, Path], tmp_path: Path
+) -> None:
+    from terrainctl.stages.simulate import simulate as run
+
+    captures = write_trials(tmp_path / "captures")
+    timeline = tmp_path / "t.parquet"
+    args = ("--window", "3", "--sweep-window", "1..5", "--trials", captures, "-o", timeline)
+    printed = simulate(setup, *args)
+    result = run(
+        setup["controller"], setup["route"], probs=setup["probs"], window=3, rate_hz=2.0,
+        windows=[1, 3, 5], trials=captures, timeline=timeline,
+    )  # fmt: skip
+    assert result.to_json() == printed
+    assert result.summary.filtered_accuracy == pytest.approx(28 / 30)
+    assert [row.window for row in result.sweep or []] == [1, 3, 5]
+    assert result.distance is not None and result.distance[1].controller_cm == pytest.approx(9.5)
+    assert result.distance_summary is not None and result.distance_summary.segments == 3
+    # what was not asked for is left out of the document, not printed as null
+    bare = run(setup["controller"], setup["route"], probs=setup["probs"], rate_hz=2.0)
+    assert set(bare.to_json()) == {"route", "controller", "classifier", "stream", "in_sample",
+                                   "filter", "window", "seed", "summary"}  # fmt: skip
+    assert set(bare.to_json()["summary"]) == {
+        "stream", "samples", "rate_hz", "duration_s", "raw_accuracy", "filtered_accuracy",
+        "changes", "mean_delay_frames", "missed_changes", "raw_switches", "filtered_switches",
+        "gait_switches", "wrong_gait_s", "wrong_gait_fraction",
+    }  # fmt: skip

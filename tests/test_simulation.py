@@ -182,8 +182,11 @@ def test_sticky_hmm_parameters() -> None:
 
 @pytest.mark.parametrize("stay", [0.0, 1.0, 1.5])
 def test_sticky_hmm_refuses_stay_outside_0_1(stay: float) -> None:
-    with pytest.raises(ConfigError, match="--stickiness"):
+    # the core names the value in its own words; the CLI spells the parameter as its flag
+    with pytest.raises(ConfigError, match=f"^stickiness {stay}: must be between") as caught:
         sticky_hmm(2, stay, np.full((2, 2), 0.5))
+    assert caught.value.param == "stickiness"
+    assert str(caught.value.spelt("--stickiness")).startswith(f"--stickiness {stay}: must")
 
 
 def test_emission_from_confusion_laplace_rows() -> None:

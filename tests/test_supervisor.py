@@ -93,8 +93,9 @@ def test_unknown_initial_state_is_a_config_error() -> None:
 
 
 def test_unknown_events_mode_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="--events 'by-colour'"):
+    with pytest.raises(ConfigError, match="^events 'by-colour': unknown") as caught:
         build_supervisor(OPTIMUM, events="by-colour", abbrev=ABBREV)
+    assert caught.value.param == "events"
 
 
 def test_empty_optimum_is_a_config_error() -> None:

@@ -313,3 +313,42 @@ def test_unknown_axis(dataset: tuple[Path, Path], tmp_path: Path) -> None:
     )
     assert code == 2
     assert "--axis" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "start"),
+    [
+        (("--events", "by-colour"), "--events 'by-colour': unknown (use per-class or grouped)"),
+        (("--initial", "V05"), "--initial 'V05': not a state (states: V08, V07, V06)"),
+        (("--lift", "0.3"), "--lift 0.3: no trials at that lift speed"),
+        (("--axis", "w"), "--axis 'w': use x, y or z"),
+    ],
+    ids=["events", "initial", "lift", "axis"],
+)
+def test_errors_name_the_option_typed(
+    dataset: tuple[Path, Path], tmp_path: Path, args: tuple[str, ...], start: str
+) -> None:
+    # the library names the value ("events", "initial state"); the CLI spells it as its flag
+    table, captures = dataset
+    code, _, text = invoke(
+        "synth-controller", table, "--captures", captures, "-o", tmp_path / "o", *args
+    )
+    assert code == 2
+    assert text.startswith(start), text
+
+
+def test_summary_document_is_the_written_controller_json(
+    dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    from terrainctl.stages.synth_controller import synth_controller, synth_locomotion
+
+    table, captures = dataset
+    summary = synth_controller(table, tmp_path / "ctl", captures=captures, plots=False)
+    written = json.loads((tmp_path / "ctl" / "controller.json").read_text())
+    assert summary.to_json() == written
+    assert summary.files == written["files"] == sorted(summary.files)
+    assert "controller.json" in summary.files and "supervisor.png" not in summary.files
+    chart = synth_locomotion(tmp_path / "chart", plots=False)
+    assert chart.to_json() == json.loads((tmp_path / "chart" / "locomotion.json").read_text())
+    assert chart.files == ["chart.dot", "chart.gen", "locomotion.json"]
+    assert chart.modes["nontraversable"] == "stop"

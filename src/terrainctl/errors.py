@@ -12,11 +12,26 @@ class TerrainctlError(Exception):
 
     exit_code = 1
 
-    def __init__(self, *args: object) -> None:
+    def __init__(self, *args: object, param: str | None = None) -> None:
         if args and isinstance(args[0], str) and "\n" in args[0]:
             lines = (part.strip() for part in args[0].splitlines())
             args = (" ".join(part for part in lines if part), *args[1:])
         super().__init__(*args)
+        # the input at fault as the library names it; the message starts with these words
+        self.param = param
+
+    def spelt(self, option: str) -> TerrainctlError:
+        """The same error with its leading ``param`` words spelt as the front end's
+        ``option`` (``window 4: ...`` → ``--window 4: ...``); unchanged without a param."""
+        import copy
+
+        text = str(self)
+        if self.param is None or not text.startswith(self.param):
+            return self
+        renamed = copy.copy(self)
+        renamed.args = (option + text[len(self.param) :], *self.args[1:])
+        renamed.param = None
+        return renamed
 
 
 class ConfigError(TerrainctlError):

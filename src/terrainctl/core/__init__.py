@@ -3,7 +3,8 @@
 Holds the estimators and their selection (models, model_selection, kernel_cv, hmm_meta,
 calibration), metrics, the fusion rules, the gait-speed supervisor (supervisor) and its
 Discrete Event System check (supervisor_des), the locomotion chart, the energy model, the
-replay of classifier streams (simulation) and the terrain names of the papers (terrains).
+classifier streams and filters (simulation), a route's replay (replay) and the distance it
+walks (distance), and the terrain names of the papers (terrains).
 
 May import: :mod:`terrainctl.errors` and third-party libraries only. Never io/, stages/,
 cli/, features/ or synthetic/: nothing here opens a file or names a command-line flag.

@@ -113,9 +113,24 @@ def run_chart(
     return states
 
 
+@dataclass
+class LocomotionSummary:
+    """False locomotion (frames, s, episodes), manual hand-overs (all, and those onto
+    Nontraversable ground), transitional frames, and time under manual control."""
+
+    false_locomotion_frames: int
+    false_locomotion_s: float
+    false_locomotion_episodes: int
+    manual_handovers: int
+    handovers_on_nontraversable: int
+    transitions: int
+    manual_frames: int
+    manual_s: float
+
+
 def locomotion_summary(
     chart: LocomotionChart, truth: list[str], states: list[str], rate_hz: float
-) -> dict[str, Any]:
+) -> LocomotionSummary:
     """False locomotion (a mode executed on a terrain that needs another; transitional
     frames excluded), manual hand-overs (entries into ``stop``) and time under manual
     control; a ``stop`` frame on traversable ground counts as false locomotion."""
@@ -133,16 +148,16 @@ def locomotion_summary(
         i for i, s in enumerate(states) if s == "stop" and (i == 0 or states[i - 1] != "stop")
     ]
     justified = sum(truth[i] == "nontraversable" for i in entries)
-    return {
-        "false_locomotion_frames": int(sum(wrong)),
-        "false_locomotion_s": float(sum(wrong) / rate_hz),
-        "false_locomotion_episodes": int(episodes),
-        "manual_handovers": len(entries),
-        "handovers_on_nontraversable": int(justified),
-        "transitions": sum(s in TRANSITIONS.values() for s in states),
-        "manual_frames": sum(s == STOP for s in states),
-        "manual_s": float(sum(s == STOP for s in states) / rate_hz),
-    }
+    return LocomotionSummary(
+        false_locomotion_frames=int(sum(wrong)),
+        false_locomotion_s=float(sum(wrong) / rate_hz),
+        false_locomotion_episodes=int(episodes),
+        manual_handovers=len(entries),
+        handovers_on_nontraversable=int(justified),
+        transitions=sum(s in TRANSITIONS.values() for s in states),
+        manual_frames=sum(s == STOP for s in states),
+        manual_s=float(sum(s == STOP for s in states) / rate_hz),
+    )
 
 
 def row_sum_step(depth: NDArray[np.floating[Any]], chart: LocomotionChart) -> bool:

@@ -1,4 +1,4 @@
-"""Classifier streams over a route, temporal filters, and the summary of a replay (pure numpy).
+"""Classifier streams over a route, temporal filters and change detection (pure numpy).
 
 Classes are integer indices into a class list throughout. Filters (each causal: the
 decision at t uses samples up to t):
@@ -78,18 +78,18 @@ def confusion_pools(confusion: NDArray[np.int64]) -> dict[int, IntArray]:
 def _check_window(n: int, what: str) -> None:
     if n < 1:
         msg = f"{what} {n}: must be at least 1"
-        raise ConfigError(msg)
+        raise ConfigError(msg, param=what)
 
 
 def vote_filter(raw: IntArray, window: int) -> IntArray:
     """Majority vote over the last ``window`` (odd) decisions; ties of the past keep it."""
-    _check_window(window, "--window")
+    _check_window(window, "vote window")
     if window % 2 == 0:
         msg = (
-            f"--window {window}: even windows allow a 50/50 tie between two classes; "
+            f"vote window {window}: even windows allow a 50/50 tie between two classes; "
             "use an odd window (the seed's rule: a class with at least half the votes)"
         )
-        raise ConfigError(msg)
+        raise ConfigError(msg, param="vote window")
     need = (window + 1) // 2
     k = int(raw.max()) + 1 if len(raw) else 1
     onehot = np.zeros((len(raw) + 1, k), dtype=np.int64)
@@ -108,7 +108,7 @@ def vote_filter(raw: IntArray, window: int) -> IntArray:
 
 def consecutive_filter(raw: IntArray, k: int) -> IntArray:
     """Switch to a class after ``k`` consecutive raw decisions of it."""
-    _check_window(k, "--window")
+    _check_window(k, "run length")
     out = np.empty_like(raw)
     decision = raw[0] if len(raw) else 0
     run = 0
@@ -125,8 +125,8 @@ def sticky_hmm(n_classes: int, stay: float, emission: NDArray[np.float64]) -> An
     from hmmlearn.hmm import CategoricalHMM
 
     if not 0 < stay < 1:
-        msg = f"--stickiness {stay}: must be between 0 and 1"
-        raise ConfigError(msg)
+        msg = f"stickiness {stay}: must be between 0 and 1"
+        raise ConfigError(msg, param="stickiness")
     model = CategoricalHMM(n_components=n_classes, n_features=n_classes, init_params="")
     model.startprob_ = np.full(n_classes, 1.0 / n_classes)
     off = (1.0 - stay) / max(n_classes - 1, 1)

@@ -169,8 +169,8 @@ def build_supervisor(
         elif events in ("grouped", "per-class"):
             event = names.get(terrain, terrain)
         else:
-            msg = f"--events {events!r}: unknown (use per-class or grouped)"
-            raise ConfigError(msg)
+            msg = f"events {events!r}: unknown (use per-class or grouped)"
+            raise ConfigError(msg, param="events")
         if target.get(event, state_of[v]) != state_of[v]:
             msg = (
                 f"event {event!r} would lead to both {target[event]} and {state_of[v]} "
@@ -185,8 +185,8 @@ def build_supervisor(
     states = [state_of[v] for v in speeds]
     start = state_of[default] if initial is None else initial
     if start not in states:
-        msg = f"--initial {start!r}: not a state (states: {', '.join(states)})"
-        raise ConfigError(msg)
+        msg = f"initial state {start!r}: not a state (states: {', '.join(states)})"
+        raise ConfigError(msg, param="initial state")
     return Supervisor(
         states,
         {state_of[v]: v for v in speeds},

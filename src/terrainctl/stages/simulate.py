@@ -14,47 +14,39 @@ terrain turns the timeline into distance walked, against the best and worst fixe
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 
+from terrainctl.core.distance import (
+    DifferenceSummary,
+    SegmentDistance,
+    difference_summary,
+    distance_table,
+)
+from terrainctl.core.replay import (
+    Classifier,
+    Replay,
+    ReplaySummary,
+    Route,
+    SweepRow,
+    held_out_runs,
+    replay,
+    resolve_stream,
+    sweep_row,
+)
+from terrainctl.core.simulation import confusion_pools
 from terrainctl.core.supervisor import Supervisor
-from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
 from terrainctl.io.controller_store import read_controller
 from terrainctl.io.dataset import read_document
 from terrainctl.io.tables import write_table_atomic
 
 if TYPE_CHECKING:
     from terrainctl.execution import Executor
-
-from terrainctl.core.simulation import (
-    confusion_pools,
-    consecutive_filter,
-    detection_delays,
-    draw_stream,
-    emission_from_confusion,
-    hmm_filter,
-    recorded_stream,
-    route_truth,
-    sticky_hmm,
-    switches,
-    vote_filter,
-)
-
-FILTERS = ("vote", "consecutive", "hmm", "none")
-STREAMS = ("auto", "recorded", "drawn")
-
-
-@dataclass
-class Route:
-    """Terrain segments and the decision rate (Hz)."""
-
-    terrains: list[str]
-    samples: list[int]
-    rate_hz: float
 
 
 def load_route(path: Path, rate_hz: float) -> Route:
@@ -74,33 +66,12 @@ def load_route(path: Path, rate_hz: float) -> Route:
     return Route([s["terrain"] for s in doc["segment"]], samples, rate)
 
 
-@dataclass
-class Classifier:
-    """Class names, pools of real decisions per true class, their confusion counts, and the
-    held-out runs per class (each one recording's decisions in time order; empty when the
-    rows carry no recording and time)."""
-
-    classes: list[str]
-    pools: dict[int, np.ndarray[Any, Any]]
-    confusion: np.ndarray[Any, Any]
-    source: str
-    runs: dict[int, list[np.ndarray[Any, Any]]] = field(default_factory=dict)
-    in_sample: bool = False
-
-
 def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, Any]) -> Any:
-    """Per true class, each recording's predictions ordered by ``t_start_ns``."""
+    """Per true class, each recording's predictions in time order ({} without the keys)."""
     recording, start = probs.keys.get("recording_id"), probs.keys.get("t_start_ns")
     if recording is None or start is None:
         return {}
-    runs: dict[int, list[np.ndarray[Any, Any]]] = {}
-    for rid in sorted({str(r) for r in recording}):
-        rows = np.flatnonzero(recording == rid)
-        rows = rows[np.lexsort((probs.keys["sample_id"][rows].astype(str), start[rows]))]
-        for c in np.unique(truth[rows]):  # a run has one label; split it if not
-            mine = rows[truth[rows] == c]
-            runs.setdefault(int(c), []).append(predicted[mine])
-    return runs
+    return held_out_runs(truth, predicted, recording, start, probs.keys["sample_id"])
 
 
 def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
@@ -127,197 +98,26 @@ def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Class
         raise DatasetError(msg)
     truth = np.array([index[label] for label in labels], dtype=np.intp)
     predicted = np.argmax(probs.P, axis=1).astype(np.intp)
-    k = len(probs.classes)
-    confusion = np.zeros((k, k), dtype=np.int64)
-    np.add.at(confusion, (truth, predicted), 1)
-    pools = {c: predicted[truth == c] for c in range(k) if (truth == c).any()}
-    runs = _runs(probs, truth, predicted)
-    return Classifier(
-        list(probs.classes), pools, confusion, probs.source, runs, in_sample=split != "test"
-    )
+    return Classifier.from_predictions(
+        probs.classes, truth, predicted, probs.source,
+        runs=_runs(probs, truth, predicted), in_sample=split != "test",
+    )  # fmt: skip
 
 
 def classifier_from_report(path: Path) -> Classifier:
     """Pools from an ``evaluate --json`` report's confusion matrix."""
-    doc = read_document(path, "report", "JSON report", label=f"--confusion {path}")
+    label = f"report {path}"
+    try:
+        doc = read_document(path, "report", "JSON report", label=label)
+    except TerrainctlError as error:
+        error.param = "report" if str(error).startswith(label) else None
+        raise
     confusion = np.asarray(doc["confusion"], dtype=np.int64)
     k = len(doc["classes"])
     if confusion.shape != (k, k):
-        msg = f"--confusion {path}: confusion is {confusion.shape}, not {k} x {k} for its classes"
-        raise DatasetError(msg)
+        msg = f"{label}: confusion is {confusion.shape}, not {k} x {k} for its classes"
+        raise DatasetError(msg, param="report")
     return Classifier(list(doc["classes"]), confusion_pools(confusion), confusion, doc["source"])
-
-
-@dataclass
-class Replay:
-    """The timeline arrays (one entry per decision) and the summary of the replay."""
-
-    truth: np.ndarray[Any, Any]
-    raw: np.ndarray[Any, Any]
-    filtered: np.ndarray[Any, Any]
-    states: list[str]
-    summary: dict[str, Any] = field(default_factory=dict)
-
-
-def _check_names(route: Route, clf: Classifier, sup: Supervisor) -> None:
-    unknown = [t for t in route.terrains if t not in clf.classes]
-    if unknown:
-        msg = (
-            f"route terrain {unknown[0]!r} is not a class of the classifier "
-            f"({', '.join(clf.classes)})"
-        )
-        raise ConfigError(msg)
-    missing = [t for t in dict.fromkeys(route.terrains) if clf.classes.index(t) not in clf.pools]
-    if missing:
-        msg = f"no held-out decisions of {missing[0]!r} to draw its classifier stream from"
-        raise DatasetError(msg)
-    no_event = [c for c in clf.classes if c not in sup.terrain_event]
-    if no_event:
-        msg = (
-            f"the controller has no event for class(es) {', '.join(no_event)}; build it from "
-            "trials of every terrain the classifier knows"
-        )
-        raise ConfigError(msg)
-
-
-def apply_filter(
-    raw: np.ndarray[Any, Any], clf: Classifier, kind: str, window: int, stickiness: float
-) -> np.ndarray[Any, Any]:
-    """One of :data:`FILTERS` over the raw decisions."""
-    if kind == "vote":
-        return vote_filter(raw, window)
-    if kind == "consecutive":
-        return consecutive_filter(raw, window)
-    if kind == "hmm":
-        model = sticky_hmm(len(clf.classes), stickiness, emission_from_confusion(clf.confusion))
-        return hmm_filter(raw, model)
-    if kind == "none":
-        return raw.copy()
-    msg = f"--filter {kind!r}: unknown (use {', '.join(FILTERS)})"
-    raise ConfigError(msg)
-
-
-def resolve_stream(stream: str, route: Route, clf: Classifier) -> str:
-    """``auto`` → ``recorded`` when every route terrain has held-out runs, else ``drawn``."""
-    if stream not in STREAMS:
-        msg = f"--stream {stream!r}: unknown (use {', '.join(STREAMS)})"
-        raise ConfigError(msg)
-    index = {c: i for i, c in enumerate(clf.classes)}
-    covered = all(index.get(t) in clf.runs for t in route.terrains)
-    if stream == "recorded" and not covered:
-        msg = (
-            "--stream recorded: the classifier's held-out rows carry no recording_id / "
-            "t_start_ns for every route terrain (a report's confusion never does); use "
-            "--stream drawn"
-        )
-        raise ConfigError(msg)
-    if stream == "auto":
-        return "recorded" if covered else "drawn"
-    return stream
-
-
-def replay(
-    route: Route,
-    clf: Classifier,
-    sup: Supervisor,
-    *,
-    kind: str = "vote",
-    window: int = 13,
-    stickiness: float = 0.99,
-    seed: int = 0,
-    stream: str = "drawn",
-) -> Replay:
-    """Make the stream (``recorded`` or ``drawn``), filter it, run the supervisor, and
-    summarise."""
-    _check_names(route, clf, sup)
-    index = {c: i for i, c in enumerate(clf.classes)}
-    truth = route_truth([(index[t], n) for t, n in zip(route.terrains, route.samples, strict=True)])
-    if stream == "recorded":
-        raw = recorded_stream(truth, clf.runs, seed)
-    else:
-        raw = draw_stream(truth, clf.pools, seed)
-    filtered = apply_filter(raw, clf, kind, window, stickiness)
-    states = []
-    state = sup.initial
-    for c in filtered:
-        state = sup.step(state, clf.classes[c])
-        states.append(state)
-    result = Replay(truth, raw, filtered, states)
-    result.summary = {"stream": stream, **summarise(result, route, clf, sup)}
-    return result
-
-
-def summarise(r: Replay, route: Route, clf: Classifier, sup: Supervisor) -> dict[str, Any]:
-    """Accuracy raw / filtered, delays per change, switches, time in a wrong gait."""
-    right = [sup.target[sup.terrain_event[clf.classes[c]]] for c in r.truth]
-    wrong = np.array([s != g for s, g in zip(r.states, right, strict=True)])
-    changes = detection_delays(r.truth, r.filtered)
-    delays = [c.delay for c in changes if c.delay is not None]
-    return {
-        "samples": len(r.truth),
-        "rate_hz": route.rate_hz,
-        "duration_s": len(r.truth) / route.rate_hz,
-        "raw_accuracy": float(np.mean(r.raw == r.truth)),
-        "filtered_accuracy": float(np.mean(r.filtered == r.truth)),
-        "changes": [
-            {
-                "at_s": c.at / route.rate_hz,
-                "terrain": clf.classes[c.true],
-                "delay_frames": c.delay,
-                "delay_s": None if c.delay is None else c.delay / route.rate_hz,
-            }
-            for c in changes
-        ],
-        "mean_delay_frames": float(np.mean(delays)) if delays else None,
-        "missed_changes": sum(c.delay is None for c in changes),
-        "raw_switches": switches(r.raw),
-        "filtered_switches": switches(r.filtered),
-        "gait_switches": switches(np.array(r.states, dtype=object)),
-        "wrong_gait_s": float(wrong.sum() / route.rate_hz),
-        "wrong_gait_fraction": float(wrong.mean()),
-    }
-
-
-def sweep(
-    route: Route,
-    clf: Classifier,
-    sup: Supervisor,
-    windows: list[int],
-    *,
-    kind: str,
-    stickiness: float,
-    seed: int,
-    streams: tuple[str, ...] = ("drawn",),
-    executor: Executor | None = None,
-) -> list[dict[str, Any]]:
-    """Filtered accuracy and mean delay per window size (seed 002 Table 4), for the first
-    of ``streams`` at the top level of each row and for every one under ``streams``; the
-    windows replayed by ``executor`` (default: this process), rows in ``windows`` order."""
-    from terrainctl.execution import Inline, ordered
-
-    calls = [(route, clf, sup, n, kind, stickiness, seed, streams) for n in windows]
-    return list(ordered(executor or Inline(), _sweep_row, calls))
-
-
-def _sweep_row(
-    route: Route, clf: Classifier, sup: Supervisor, n: int, kind: str, stickiness: float,
-    seed: int, streams: tuple[str, ...],
-) -> dict[str, Any]:  # fmt: skip
-    per_stream = {}
-    for stream in streams:
-        s = replay(
-            route, clf, sup, kind=kind, window=n, stickiness=stickiness, seed=seed,
-            stream=stream,
-        ).summary  # fmt: skip
-        per_stream[stream] = {
-            "filtered_accuracy": s["filtered_accuracy"],
-            "mean_delay_frames": s["mean_delay_frames"],
-            "mean_delay_s": None
-            if s["mean_delay_frames"] is None
-            else s["mean_delay_frames"] / route.rate_hz,
-            "wrong_gait_fraction": s["wrong_gait_fraction"],
-        }
-    return {"window": n, **per_stream[streams[0]], "streams": per_stream}
 
 
 def gait_speeds(captures: Path, lift: float) -> dict[tuple[str, float], float]:
@@ -335,82 +135,32 @@ def gait_speeds(captures: Path, lift: float) -> dict[tuple[str, float], float]:
             cells.setdefault(key, []).append(float(p["distance_cm"]) / float(p["duration_s"]))
     if not cells:
         msg = (
-            f"--trials {captures}: no trials at v_lift {lift:g} with distance_cm and "
+            f"trials {captures}: no trials at v_lift {lift:g} with distance_cm and "
             "duration_s params (a gait-grid dataset's captures)"
         )
-        raise DatasetError(msg)
+        raise DatasetError(msg, param="trials")
     return {k: float(np.mean(v)) for k, v in cells.items()}
 
 
-def distance_table(
-    r: Replay,
+def sweep(
     route: Route,
     clf: Classifier,
     sup: Supervisor,
-    speeds: dict[tuple[str, float], float],
-) -> list[dict[str, Any]]:
-    """Per route segment: distance walked with the supervisor, and with the best / worst
-    fixed v_down of that terrain (seed 000 Tables 5–6), in cm and cm/s."""
-    rows, start = [], 0
-    for terrain, n in zip(route.terrains, route.samples, strict=True):
-        options = {v: s for (t, v), s in speeds.items() if t == terrain}
-        if not options:
-            msg = f"--trials: no gait-grid trial of {terrain!r}; the distance table needs one"
-            raise DatasetError(msg)
-        walked = 0.0
-        for state in r.states[start : start + n]:
-            setting = sup.speed[state]
-            if isinstance(setting, str):
-                msg = (
-                    "--trials: the distance table needs a v_down (speed) controller, not a gait one"
-                )
-                raise ConfigError(msg)
-            v = round(setting, 6)
-            if v not in options:
-                msg = f"--trials: no trial of {terrain!r} at v_down {v:g} (the supervisor uses it)"
-                raise DatasetError(msg)
-            walked += options[v] / route.rate_hz
-        seconds = n / route.rate_hz
-        best_v = max(options, key=lambda v: options[v])
-        worst_v = min(options, key=lambda v: options[v])
-        rows.append(
-            {
-                "terrain": terrain,
-                "duration_s": seconds,
-                "controller_cm": walked,
-                "best_cm": options[best_v] * seconds,
-                "best_v_down": best_v,
-                "worst_cm": options[worst_v] * seconds,
-                "worst_v_down": worst_v,
-                "controller_cm_s": walked / seconds,
-                "best_cm_s": options[best_v],
-                "worst_cm_s": options[worst_v],
-            }
-        )
-        start += n
-    return rows
+    windows: list[int],
+    *,
+    kind: str,
+    stickiness: float,
+    seed: int,
+    streams: tuple[str, ...] = ("drawn",),
+    executor: Executor | None = None,
+) -> list[SweepRow]:
+    """Filtered accuracy and mean delay per window size (seed 002 Table 4) on each of
+    ``streams``; the windows replayed by ``executor`` (default: this process), rows in
+    ``windows`` order."""
+    from terrainctl.execution import Inline, ordered
 
-
-def _stats(values: list[float]) -> dict[str, float]:
-    """min, max, mean and σ (sample standard deviation, N − 1; 0 for one value)."""
-    v = np.asarray(values, dtype=np.float64)
-    std = float(v.std(ddof=1)) if len(v) > 1 else 0.0
-    return {"min": float(v.min()), "max": float(v.max()), "mean": float(v.mean()), "std": std}
-
-
-def difference_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Seed 000 Tables 5 (distance, cm) and 6 (speed, cm/s): min, max, μ and σ over the
-    route's segments of best − worst and best − controller."""
-    out: dict[str, Any] = {"segments": len(rows)}
-    for what, unit in (("distance", "cm"), ("speed", "cm_s")):
-        best = np.array([r[f"best_{unit}"] for r in rows])
-        worst = np.array([r[f"worst_{unit}"] for r in rows])
-        controller = np.array([r[f"controller_{unit}"] for r in rows])
-        out[f"{what}_{unit}"] = {
-            "best_minus_worst": _stats((best - worst).tolist()),
-            "best_minus_controller": _stats((best - controller).tolist()),
-        }
-    return out
+    calls = [(route, clf, sup, n, kind, stickiness, seed, streams) for n in windows]
+    return list(ordered(executor or Inline(), sweep_row, calls))
 
 
 def _speed_or_none(setting: float | str) -> float | None:
@@ -438,6 +188,74 @@ def write_timeline(r: Replay, route: Route, clf: Classifier, sup: Supervisor, pa
     write_table_atomic(table, path)
 
 
+@dataclass
+class SimulationResult:
+    """What ``simulate`` did: its inputs, the replay's summary, and (when asked for) the
+    window sweep, the distance table with its seed 000 Tables 5-6 summary, the timeline."""
+
+    route: str
+    controller: str
+    classifier: str
+    stream: str
+    in_sample: bool
+    filter: str
+    window: int
+    seed: int
+    summary: ReplaySummary
+    sweep: list[SweepRow] | None = None
+    distance: list[SegmentDistance] | None = None
+    distance_summary: DifferenceSummary | None = None
+    timeline: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``simulate --json`` document (keys of what was not asked for left out)."""
+        doc: dict[str, Any] = {
+            "route": self.route, "controller": self.controller, "classifier": self.classifier,
+            "stream": self.stream, "in_sample": self.in_sample, "filter": self.filter,
+            "window": self.window, "seed": self.seed, "summary": self.summary.to_json(),
+        }  # fmt: skip
+        if self.sweep is not None:
+            doc["sweep"] = [row.to_json() for row in self.sweep]
+        if self.distance is not None and self.distance_summary is not None:
+            doc["distance"] = [asdict(row) for row in self.distance]
+            doc["distance_summary"] = self.distance_summary.to_json()
+        if self.timeline is not None:
+            doc["timeline"] = self.timeline
+        return doc
+
+
+def _check_one_classifier(
+    model: Path | None, features: list[Path] | None, probs: Path | None, confusion: Path | None
+) -> None:
+    sources = sum(x is not None for x in (model, probs, confusion))
+    if sources != 1 or (model is not None and not features):
+        msg = (
+            "give exactly one classifier: a model with its feature tables, a probability "
+            "table or a report's confusion"
+        )
+        raise ConfigError(msg)
+
+
+def load_classifier(
+    model: Path | None,
+    features: list[Path] | None,
+    probs: Path | None,
+    confusion: Path | None,
+    *,
+    allow_in_sample: bool,
+) -> Classifier:
+    """The one classifier given: a model on its feature tables, a probability table, or a
+    report's confusion matrix."""
+    _check_one_classifier(model, features, probs, confusion)
+    if confusion is not None:
+        return classifier_from_report(confusion)
+    from terrainctl.io.probs import read_probs
+    from terrainctl.stages.evaluate import predict_probs
+
+    table = predict_probs(model, features or []) if model is not None else read_probs(probs)  # type: ignore[arg-type]
+    return classifier_from_probs(table, allow_in_sample=allow_in_sample)
+
+
 def simulate(
     controller: Path,
     route_path: Path,
@@ -454,50 +272,40 @@ def simulate(
     windows: list[int] | None = None,
     trials: Path | None = None,
     timeline: Path | None = None,
+    plot: Path | None = None,
     stream: str = "auto",
     allow_in_sample: bool = False,
     executor: Executor | None = None,
-) -> dict[str, Any]:
-    """Replay the route; the result document (summary, sweep, distance table)."""
-    sources = sum(x is not None for x in (model, probs, confusion))
-    if sources != 1 or (model is not None and not features):
-        msg = "give exactly one classifier: --model M --features F, --probs P or --confusion R"
-        raise ConfigError(msg)
+) -> SimulationResult:
+    """Replay the route; with ``windows`` the sweep (and its ``plot``), with ``trials`` the
+    distance table, with ``timeline`` the per-decision Parquet."""
+    _check_one_classifier(model, features, probs, confusion)
     sup, doc = read_controller(controller)
     route = load_route(route_path, rate_hz)
-    if confusion is not None:
-        clf = classifier_from_report(confusion)
-    else:
-        from terrainctl.io.probs import read_probs
-        from terrainctl.stages.evaluate import predict_probs
-
-        table = predict_probs(model, features or []) if model is not None else read_probs(probs)  # type: ignore[arg-type]
-        clf = classifier_from_probs(table, allow_in_sample=allow_in_sample)
+    clf = load_classifier(model, features, probs, confusion, allow_in_sample=allow_in_sample)
     stream = resolve_stream(stream, route, clf)
     r = replay(
         route, clf, sup, kind=kind, window=window, stickiness=stickiness, seed=seed, stream=stream
     )
-    result: dict[str, Any] = {
-        "route": str(route_path),
-        "controller": str(controller),
-        "classifier": clf.source,
-        "stream": stream,
-        "in_sample": clf.in_sample,
-        "filter": kind,
-        "window": window,
-        "seed": seed,
-        "summary": r.summary,
-    }
+    result = SimulationResult(
+        str(route_path), str(controller), clf.source, stream, clf.in_sample, kind, window, seed,
+        r.summary,
+    )  # fmt: skip
     if windows:
         both = (stream, "drawn") if stream == "recorded" else (stream,)
-        result["sweep"] = sweep(
+        result.sweep = sweep(
             route, clf, sup, windows, kind=kind, stickiness=stickiness, seed=seed, streams=both,
             executor=executor,
         )  # fmt: skip
     if trials is not None:
-        result["distance"] = distance_table(r, route, clf, sup, gait_speeds(trials, doc["lift"]))
-        result["distance_summary"] = difference_summary(result["distance"])
+        result.distance = distance_table(r.states, route, sup, gait_speeds(trials, doc["lift"]))
+        result.distance_summary = difference_summary(result.distance)
     if timeline is not None:
         write_timeline(r, route, clf, sup, timeline)
-        result["timeline"] = str(timeline)
+        result.timeline = str(timeline)
+    if plot is not None and result.sweep:
+        from terrainctl.io.plots import sweep_png
+
+        rows = [row.to_json() for row in result.sweep]
+        sweep_png(rows, plot, f"{kind} filter over {route_path.name}")
     return result

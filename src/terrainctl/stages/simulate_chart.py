@@ -14,12 +14,20 @@ robot away, §4.1).
 from __future__ import annotations
 
 import json
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from terrainctl.core.locomotion import LocomotionChart, locomotion_summary, row_sum_step, run_chart
+from terrainctl.core.locomotion import (
+    LocomotionChart,
+    LocomotionSummary,
+    locomotion_summary,
+    row_sum_step,
+    run_chart,
+)
+from terrainctl.core.replay import Classifier, apply_filter
 from terrainctl.core.simulation import detection_delays, switches
 from terrainctl.errors import ConfigError, DatasetError
 
@@ -83,6 +91,106 @@ def resume_indices(
     return {int(i) for i in at if i < len(frame)}, "scripted"
 
 
+@dataclass
+class RouteReport:
+    """One route recording replayed: accuracy raw / filtered, the filter's mean delay and
+    switches, the chart's locomotion summary, the operator's events, the step edges seen."""
+
+    recording: str
+    frames: int
+    raw_accuracy: float
+    filtered_accuracy: float
+    mean_delay_frames: float | None
+    filtered_switches: int
+    locomotion: LocomotionSummary
+    operator: str
+    operator_resumes: int
+    stair_mode_frames: int
+    step_edges_seen: int
+
+    def to_json(self) -> dict[str, Any]:
+        """One entry of ``routes`` in ``simulate --json`` (the locomotion summary inline)."""
+        doc = asdict(self)
+        return {**doc.pop("locomotion"), **doc}
+
+
+@dataclass
+class ChartReplay:
+    """The filter, its window, the decision rate (Hz) and one report per route recording."""
+
+    filter: str
+    window: int
+    rate_hz: float
+    routes: list[RouteReport]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``simulate --json`` document of a locomotion chart's replay."""
+        return {
+            "filter": self.filter,
+            "window": self.window,
+            "rate_hz": self.rate_hz,
+            "routes": [r.to_json() for r in self.routes],
+        }
+
+
+@dataclass
+class _Decisions:
+    """One route recording's decisions: frame number, rows of the probability table, true
+    and raw class indices."""
+
+    frame: np.ndarray[Any, Any]
+    rows: np.ndarray[Any, Any]
+    truth: np.ndarray[Any, Any]
+    raw: np.ndarray[Any, Any]
+
+
+def _decisions(probs: Any, row: dict[str, Any], index: dict[str, int], where: Path) -> _Decisions:
+    """The labelled frames of one route recording in time order (its segments give the
+    truth; frames outside every segment are left out)."""
+    rid = row["recording_id"]
+    mine = np.flatnonzero(probs.keys["recording_id"] == rid)
+    if mine.size == 0:
+        msg = f"{where}: no samples of route recording {row['source']} ({rid})"
+        raise DatasetError(msg)
+    mine = mine[np.argsort(probs.keys["t_start_ns"][mine], kind="stable")]
+    frame = np.array([int(str(s).rsplit("-", 1)[1][1:]) for s in probs.keys["sample_id"][mine]])
+    truth_of = {}
+    for name, first, end in parse_segments(json.loads(row["params"])["segments"], row["source"]):
+        truth_of.update(dict.fromkeys(range(first, end), name))
+    keep = np.array([f in truth_of for f in frame])
+    mine, frame = mine[keep], frame[keep]
+    truth = np.array([index[truth_of[f]] for f in frame], dtype=np.intp)
+    raw = np.argmax(probs.P[mine], axis=1).astype(np.intp)
+    return _Decisions(frame, mine, truth, raw)
+
+
+def _replay_one(
+    chart: LocomotionChart, d: _Decisions, clf: Classifier, depth: Any, source: str, *,
+    kind: str, window: int, rate_hz: float, stickiness: float, operator: list[float] | None,
+) -> RouteReport:  # fmt: skip
+    """Filter one recording's decisions, run the chart, and report."""
+    filtered = apply_filter(d.raw, clf, kind, window, stickiness)
+    names = [clf.classes[c] for c in d.truth]
+    resumes, who = resume_indices(d.frame, names, rate_hz, operator)
+    states = run_chart(chart, [clf.classes[c] for c in filtered], resumes)
+    in_stairs, seen = _steps(chart, states, d.frame, depth)
+    resumed = sum(i in resumes and states[i - 1] == "stop" for i in range(1, len(states)))
+    delays = [c.delay for c in detection_delays(d.truth, filtered) if c.delay is not None]
+    return RouteReport(
+        recording=source,
+        frames=len(d.truth),
+        raw_accuracy=float(np.mean(d.raw == d.truth)),
+        filtered_accuracy=float(np.mean(filtered == d.truth)),
+        mean_delay_frames=float(np.mean(delays)) if delays else None,
+        filtered_switches=switches(filtered),
+        locomotion=locomotion_summary(chart, names, states, rate_hz),
+        operator=who,
+        operator_resumes=int(resumed),
+        stair_mode_frames=in_stairs,
+        step_edges_seen=seen,
+    )
+
+
 def replay_route_recording(
     chart: LocomotionChart,
     model: Path,
@@ -94,74 +202,43 @@ def replay_route_recording(
     rate_hz: float = 30.0,
     stickiness: float = 0.99,
     operator: list[float] | None = None,
-) -> dict[str, Any]:
+) -> ChartReplay:
     """Classify, filter and run the chart over every route recording of ``captures``;
     ``operator``: the scripted times (s) of the operator's event (None: simulated)."""
     from terrainctl.io.capture_reader import read_recording
     from terrainctl.stages.evaluate import predict_probs
-    from terrainctl.stages.simulate import Classifier, apply_filter, classifier_from_probs
+    from terrainctl.stages.simulate import classifier_from_probs
 
     probs = predict_probs(model, features)
-    held_out = classifier_from_probs(probs)  # confusion of the non-route rows, for --filter hmm
+    held_out = classifier_from_probs(probs)  # confusion of the non-route rows, for the HMM
     index = {c: i for i, c in enumerate(probs.classes)}
     missing = sorted(set(chart.modes) - set(index))
     if missing:
         msg = f"{model}: the chart needs class(es) {', '.join(missing)} the model does not know"
         raise ConfigError(msg)
+    clf = Classifier(probs.classes, held_out.pools, held_out.confusion, probs.source)
     reports = []
     for row in _route_rows(captures):
-        rid = row["recording_id"]
-        mine = np.flatnonzero(probs.keys["recording_id"] == rid)
-        if mine.size == 0:
-            msg = f"{features[0]}: no samples of route recording {row['source']} ({rid})"
-            raise DatasetError(msg)
-        mine = mine[np.argsort(probs.keys["t_start_ns"][mine], kind="stable")]
-        frame = np.array([int(str(s).rsplit("-", 1)[1][1:]) for s in probs.keys["sample_id"][mine]])
-        truth_of = {}
-        for name, first, end in parse_segments(
-            json.loads(row["params"])["segments"], row["source"]
-        ):
-            truth_of.update(dict.fromkeys(range(first, end), name))
-        keep = np.array([f in truth_of for f in frame])
-        mine, frame = mine[keep], frame[keep]
-        truth = np.array([index[truth_of[f]] for f in frame], dtype=np.intp)
-        raw = np.argmax(probs.P[mine], axis=1).astype(np.intp)
-        clf = Classifier(probs.classes, held_out.pools, held_out.confusion, probs.source)
-        filtered = apply_filter(raw, clf, kind, window, stickiness)
-        names = [probs.classes[c] for c in truth]
-        resumes, source = resume_indices(frame, names, rate_hz, operator)
-        states = run_chart(chart, [probs.classes[c] for c in filtered], resumes)
+        decisions = _decisions(probs, row, index, features[0])
         depth = read_recording(captures, row, ("depth",)).frames.get("depth")
-        steps = _steps(chart, states, frame, depth)
-        resumed = sum(i in resumes and states[i - 1] == "stop" for i in range(1, len(states)))
-        delays = [c.delay for c in detection_delays(truth, filtered) if c.delay is not None]
-        reports.append(
-            {
-                "recording": row["source"],
-                "frames": len(truth),
-                "raw_accuracy": float(np.mean(raw == truth)),
-                "filtered_accuracy": float(np.mean(filtered == truth)),
-                "mean_delay_frames": float(np.mean(delays)) if delays else None,
-                "filtered_switches": switches(filtered),
-                **locomotion_summary(chart, names, states, rate_hz),
-                "operator": source,
-                "operator_resumes": int(resumed),
-                **steps,
-            }
-        )
-    return {"filter": kind, "window": window, "rate_hz": rate_hz, "routes": reports}
+        report = _replay_one(
+            chart, decisions, clf, depth, row["source"], kind=kind, window=window,
+            rate_hz=rate_hz, stickiness=stickiness, operator=operator,
+        )  # fmt: skip
+        reports.append(report)
+    return ChartReplay(kind, window, rate_hz, reports)
 
 
 def _steps(
     chart: LocomotionChart, states: list[str], frame: np.ndarray[Any, Any], depth: Any
-) -> dict[str, int]:
+) -> tuple[int, int]:
     """Frames executed in a stair mode, and those whose depth image shows a step edge."""
     in_stairs = [i for i, s in enumerate(states) if s in STAIR_MODES]
     if depth is None:
-        return {"stair_mode_frames": len(in_stairs), "step_edges_seen": 0}
+        return len(in_stairs), 0
     seen = sum(
         row_sum_step(depth.data[int(frame[i])], chart)
         for i in in_stairs
         if int(frame[i]) < len(depth.data)
     )
-    return {"stair_mode_frames": len(in_stairs), "step_edges_seen": int(seen)}
+    return len(in_stairs), int(seen)

@@ -38,12 +38,20 @@ class Trials:
 
 @dataclass
 class ControllerSummary:
+    """The controller directory written: Eq. 9's tables per v_lift (none for the energy
+    supervisor), the supervisor and its synthesis, the files, notes, and ``controller.json``."""
+
     directory: Path
     tables: dict[float, SpeedTable]
     supervisor: Supervisor
     synthesis: Synthesis
     files: list[str]
     notes: list[str]
+    document: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        """``synth-controller --json``: the ``controller.json`` document."""
+        return self.document
 
 
 def load_trials(
@@ -74,7 +82,7 @@ def _trials(
 ) -> Trials:
     column = f"a{axis}_std"
     if column not in table.names:
-        msg = f"{where}: no column {column} (--axis {axis}); axes: x, y, z"
+        msg = f"{where}: no column {column} (axis {axis}); axes: x, y, z"
         raise ConfigError(msg)
     lifts, downs = [], []
     for rid in table.keys["recording_id"]:
@@ -89,6 +97,15 @@ def _trials(
         downs.append(float(p["v_down"]))
     std = table.X[:, table.names.index(column)]
     return Trials(table.labels(), np.array(lifts), np.array(downs), std)
+
+
+def _speed_table_at(tables: dict[float, SpeedTable], lift: float) -> SpeedTable:
+    chosen = next((t for v, t in tables.items() if np.isclose(v, lift)), None)
+    if chosen is None:
+        have = ", ".join(f"{v:g}" for v in tables)
+        msg = f"lift {lift:g}: no trials at that lift speed (present: {have})"
+        raise ConfigError(msg, param="lift")
+    return chosen
 
 
 def synth_controller(
@@ -108,48 +125,68 @@ def synth_controller(
     from terrainctl.core.terrains import ABBREV
 
     if axis not in ("x", "y", "z"):
-        msg = f"--axis {axis!r}: use x, y or z"
-        raise ConfigError(msg)
+        msg = f"axis {axis!r}: use x, y or z"
+        raise ConfigError(msg, param="axis")
     trials = load_trials(
         source, axis=axis, captures=captures, cache=out / ".cache", keep_going=keep_going
     )
     tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
-    chosen = next((t for v, t in tables.items() if np.isclose(v, lift)), None)
-    if chosen is None:
-        have = ", ".join(f"{v:g}" for v in tables)
-        msg = f"--lift {lift:g}: no trials at that lift speed (present: {have})"
-        raise ConfigError(msg)
-    optimum = chosen.optimum()
-    sup = build_supervisor(optimum, events=events, abbrev=ABBREV, initial=initial)
+    chosen = _speed_table_at(tables, lift)
+    sup = build_supervisor(chosen.optimum(), events=events, abbrev=ABBREV, initial=initial)
     synthesis = synthesise(sup, step_event=step_event)
     files, notes = _write(out, tables, chosen, sup, synthesis, plots)
     notes += [
         f"skipped {s['source']}, which failed to ingest: {s['error']}" for s in trials.skipped
     ]
-    listed = sorted([*files, "controller.json"])
-    doc = {
+    summary = ControllerSummary(out, tables, sup, synthesis, _listed(files), notes, {})
+    return _write_document(
+        summary, lift=float(chosen.lift), axis=axis, events=events, performance="vibration",
+        normalisation=NORMALISATION, optimum=chosen.optimum(), step_event=step_event,
+    )  # fmt: skip
+
+
+def _listed(files: list[str]) -> list[str]:
+    """The directory's files, controller.json included, sorted."""
+    return sorted([*files, "controller.json"])
+
+
+def _write_document(
+    summary: ControllerSummary,
+    *,
+    lift: float | None,
+    axis: str | None,
+    events: str,
+    performance: str,
+    normalisation: str,
+    optimum: dict[str, Any],
+    step_event: bool,
+) -> ControllerSummary:
+    """``controller.json`` (schema ``controller``), the one place it is built: what was
+    built from what, the speed tables, the supervisor, faudes' checks and every file of the
+    directory; written, and kept as the summary's document."""
+    summary.document = {
         "terrainctl_version": __version__,
-        "lift": float(chosen.lift),
+        "lift": lift,
         "axis": axis,
         "events": events,
-        "performance": "vibration",
-        "normalisation": NORMALISATION,
+        "performance": performance,
+        "normalisation": normalisation,
         "speed_tables": {
             f"{v:g}": {
                 "speeds": t.speeds,
                 "performance": {n: t.performance[i].tolist() for i, n in enumerate(t.terrains)},
                 "optimum": t.optimum(),
             }
-            for v, t in tables.items()
+            for v, t in summary.tables.items()
         },
         "optimum": optimum,
-        "supervisor": _supervisor_doc(sup),
-        "checks": synthesis.checks | {"step_event_modelled": step_event},
-        "explanation": synthesis.explanation,
-        "files": listed,
+        "supervisor": _supervisor_doc(summary.supervisor),
+        "checks": summary.synthesis.checks | {"step_event_modelled": step_event},
+        "explanation": summary.synthesis.explanation,
+        "files": summary.files,
     }
-    write_controller_json(doc, out / "controller.json")
-    return ControllerSummary(out, tables, sup, synthesis, listed, notes)
+    write_controller_json(summary.document, summary.directory / "controller.json")
+    return summary
 
 
 def _write(
@@ -215,23 +252,12 @@ def synth_energy_controller(
     sup = build_supervisor(choice, events=events, initial=initial)
     synthesis = synthesise(sup)
     files, notes = _write(out, {}, None, sup, synthesis, plots=True)
-    listed = sorted([*files, "controller.json"])
-    doc = {
-        "terrainctl_version": __version__,
-        "lift": None,
-        "axis": None,
-        "events": events,
-        "performance": "energy",
-        "normalisation": "none: the gait of least J/cm per terrain",
-        "speed_tables": {},
-        "optimum": choice,
-        "supervisor": _supervisor_doc(sup),
-        "checks": synthesis.checks | {"step_event_modelled": False},
-        "explanation": synthesis.explanation,
-        "files": listed,
-    }
-    write_controller_json(doc, out / "controller.json")
-    return ControllerSummary(out, {}, sup, synthesis, listed, notes)
+    summary = ControllerSummary(out, {}, sup, synthesis, _listed(files), notes, {})
+    return _write_document(
+        summary, lift=None, axis=None, events=events, performance="energy",
+        normalisation="none: the gait of least J/cm per terrain", optimum=choice,
+        step_event=False,
+    )  # fmt: skip
 
 
 def _supervisor_doc(sup: Supervisor) -> dict[str, Any]:
@@ -251,10 +277,26 @@ def _supervisor_doc(sup: Supervisor) -> dict[str, Any]:
     }
 
 
-def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], list[str]]:
+@dataclass
+class ChartSummary:
+    """The locomotion chart written: class → mode, faudes' checks of the chart, the files,
+    and ``locomotion.json``."""
+
+    directory: Path
+    modes: dict[str, str]
+    checks: dict[str, bool]
+    files: list[str]
+    document: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        """``synth-controller --chart --json``: the ``locomotion.json`` document."""
+        return self.document
+
+
+def synth_locomotion(out: Path, *, plots: bool = True) -> ChartSummary:
     """The hybrid robot's state chart (seed 002 Fig. 6) as ``locomotion.json`` + faudes files.
 
-    Returns the document and notes. The chart starts on wheels (``wheeled``).
+    The chart starts on wheels (``wheeled``).
     """
     from terrainctl.core.locomotion import LocomotionChart, chart_events, chart_transitions
     from terrainctl.core.supervisor_des import chart_generator, properties
@@ -265,7 +307,6 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
     gen = chart_generator(chart.states(), chart_events(chart), transitions, "wheeled")
     files = ["chart.gen"]
     write_generator(gen, out / "chart.gen")
-    notes: list[str] = []
     if len(transitions) <= DOT_LIMIT:
         write_generator(gen, out / "chart.dot", dot=True)
         files.append("chart.dot")
@@ -280,6 +321,8 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
                 "locomotion-mode chart (events: terrain classes, operator_resume)",
             )
             files.append("chart.png")
+    checks = properties(gen)
+    listed = sorted([*files, "locomotion.json"])
     doc = {
         "terrainctl_version": __version__,
         "modes": chart.modes,
@@ -290,8 +333,8 @@ def synth_locomotion(out: Path, *, plots: bool = True) -> tuple[dict[str, Any], 
             "columns": list(chart.columns),
             "threshold": chart.threshold,
         },
-        "checks": properties(gen),
-        "files": sorted([*files, "locomotion.json"]),
+        "checks": checks,
+        "files": listed,
     }
     write_locomotion_json(doc, out / "locomotion.json")
-    return doc, notes
+    return ChartSummary(out, chart.modes, checks, listed, doc)
