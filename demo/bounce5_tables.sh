@@ -39,4 +39,4 @@ done
 $PY demo/tables.py bounce-iv "$B/fft_seg"
 echo
 echo "== seed 001 Table V: energy over three gait cycles and J/cm (Eqs. 7-8)"
-$T energy "$B/captures" -o "$B/energy.parquet"
+$T energy "$B/captures" -o "$B/energy.parquet" --gait-cycles 3

@@ -68,7 +68,9 @@ def synth_controller(
     chart: ChartOpt = None,
     energy: EnergyOpt = None,
     keep_going: KeepGoingRaw = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print controller.json.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print controller.json (--chart: locomotion.json).")
+    ] = False,
 ) -> None:
     """Eq. 9 speed per terrain, the DES supervisor (Eqs. 10-12) checked and synthesised with faudes.
 

@@ -164,12 +164,7 @@ def simulate(
         msg = "--route ROUTE.toml is needed with a gait-speed controller"
         raise ConfigError(msg)
     windows = parse_windows(sweep_window, filter_kind)
-    if plot is not None and windows is None:
-        msg = "--plot draws the --sweep-window; give one (e.g. --sweep-window 1..25)"
-        raise ConfigError(msg)
-    if sum(x is not None for x in (model, probs, confusion)) != 1 or (model and not features):
-        msg = "give exactly one classifier: --model M --features F, --probs P or --confusion R"
-        raise ConfigError(msg)
+    _check_gait_inputs(windows, plot, model, features, probs, confusion)
     from terrainctl.stages.simulate import simulate as run
 
     with (
@@ -183,6 +178,25 @@ def simulate(
             plot=plot, stream=stream, allow_in_sample=in_sample, executor=executor,
         )  # fmt: skip
     _print_replay(result, route, as_json)
+
+
+def _check_gait_inputs(
+    windows: list[int] | None,
+    plot: Path | None,
+    model: Path | None,
+    features: list[Path] | None,
+    probs: Path | None,
+    confusion: Path | None,
+) -> None:
+    """--plot only with a sweep; exactly one classifier."""
+    from terrainctl.errors import ConfigError
+
+    if plot is not None and windows is None:
+        msg = "--plot draws the --sweep-window; give one (e.g. --sweep-window 1..25)"
+        raise ConfigError(msg)
+    if sum(x is not None for x in (model, probs, confusion)) != 1 or (model and not features):
+        msg = "give exactly one classifier: --model M --features F, --probs P or --confusion R"
+        raise ConfigError(msg)
 
 
 def _print_replay(result: SimulationResult, route: Path, as_json: bool) -> None:

@@ -160,6 +160,31 @@ def build_supervisor(
     counts = {v: settings.count(v) for v in speeds}
     default = max(speeds, key=lambda v: (counts[v], -speeds.index(v)))
     state_of = {v: state_name(v) for v in speeds}
+    terrain_event, target = _events(optimum, events, names, default, state_of)
+    states = [state_of[v] for v in speeds]
+    start = state_of[default] if initial is None else initial
+    if start not in states:
+        msg = f"initial state {start!r}: not a state (states: {', '.join(states)})"
+        raise ConfigError(msg, param="initial state")
+    return Supervisor(
+        states,
+        {state_of[v]: v for v in speeds},
+        sorted(target),
+        target,
+        terrain_event,
+        start,
+        list(states),
+    )
+
+
+def _events(
+    optimum: dict[str, Any],
+    events: str,
+    names: dict[str, str],
+    default: Any,
+    state_of: dict[Any, str],
+) -> tuple[dict[str, str], dict[str, str]]:
+    """terrain → event and event → target state, per the ``events`` mode."""
     terrain_event: dict[str, str] = {}
     target: dict[str, str] = {}
     for terrain in sorted(optimum):
@@ -182,17 +207,4 @@ def build_supervisor(
     if len(set(terrain_event.values())) < len(terrain_event) and events == "per-class":
         msg = "two terrains share an abbreviation; event names must be distinct"
         raise ConfigError(msg)
-    states = [state_of[v] for v in speeds]
-    start = state_of[default] if initial is None else initial
-    if start not in states:
-        msg = f"initial state {start!r}: not a state (states: {', '.join(states)})"
-        raise ConfigError(msg, param="initial state")
-    return Supervisor(
-        states,
-        {state_of[v]: v for v in speeds},
-        sorted(target),
-        target,
-        terrain_event,
-        start,
-        list(states),
-    )
+    return terrain_event, target
