@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from terrainctl.core.chart_replay import resume_indices
 from terrainctl.core.locomotion import (
     OPERATOR_RESUME,
     LocomotionChart,
@@ -20,7 +21,7 @@ from terrainctl.core.locomotion import (
 )
 from terrainctl.core.supervisor_des import chart_generator, properties
 from terrainctl.errors import ConfigError
-from terrainctl.stages.simulate_chart import parse_segments, resume_indices
+from terrainctl.stages.simulate_chart import parse_segments
 
 from .learn_tables import invoke
 
@@ -232,7 +233,7 @@ def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
 
 
 def test_route_report_json_holds_the_locomotion_summary_inline() -> None:
-    from terrainctl.stages.simulate_chart import ChartReplay, RouteReport
+    from terrainctl.core.chart_replay import ChartReplay, RouteReport
 
     truth = ["level_ground", "nontraversable", "nontraversable"]
     loco = locomotion_summary(CHART, truth, ["wheeled", "wheeled", "stop"], rate_hz=2.0)

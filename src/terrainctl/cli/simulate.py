@@ -13,11 +13,11 @@ from terrainctl.cli import SCHEDULER_HELP, app, err, executor_for, json_out, out
 from terrainctl.cli._flags import options
 
 if TYPE_CHECKING:
+    from terrainctl.core.chart_replay import ChartReplay
     from terrainctl.core.distance import DifferenceSummary, SegmentDistance
     from terrainctl.core.locomotion import LocomotionChart
     from terrainctl.core.replay import SweepRow
     from terrainctl.stages.simulate import SimulationResult
-    from terrainctl.stages.simulate_chart import ChartReplay
 
 # the library's words for a value → this command's option
 REPLAY_OPTIONS = {
