@@ -57,7 +57,7 @@ EnergyOpt = Annotated[
 
 @app.command("synth-controller")
 def synth_controller(
-    output: Annotated[Path, typer.Option("-o", "--output", help="Controller directory.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Controller directory to write.")],
     source: SourceArg = None,
     lift: LiftOpt = 0.8,
     axis: AxisOpt = "z",
