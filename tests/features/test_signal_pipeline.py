@@ -137,7 +137,7 @@ def test_minirocket_same_seed_same_bytes(captures: Path, tmp_path: Path) -> None
 
 
 def test_readme_features_toml_example_loads(tmp_path: Path) -> None:
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "docs/commands/features.md").read_text()
     block = readme.split('```toml\n["tactile-stats+fft"]', 1)[1].split("```", 1)[0]
     block = '["tactile-stats+fft"]' + block  # the features.toml example, as printed
     (tmp_path / "features.toml").write_text(block)
