@@ -54,7 +54,7 @@ lint: $(STAMP)
 fixtures: $(STAMP)
 	$(BIN)/python fixtures/make_fixtures.py
 
-## bench: every row of the README's speed table, baseline and terrainctl interleaved in one
+## bench: every row of docs/speed.md's speed table, baseline and terrainctl interleaved in one
 ## run (benchmarks/bench_all.py), then the training benchmark
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_all.py

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Every row of the README's speed table in one run: baseline and terrainctl interleaved.
+"""Every row of docs/speed.md's speed table in one run: baseline and terrainctl interleaved.
 
 Each row runs its baseline and terrainctl alternately (A B, B A, ...) ``--repeat`` times and
 prints the median, the range over repeats and the ratio of medians, with the load average
