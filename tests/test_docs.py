@@ -7,7 +7,8 @@ only options it has (hidden aliases allowed) and, where the example is concrete 
 synopsis brackets), parses as that command would parse it; (d) every relative link in
 README.md and docs/ points at a file (and, for ``page.md#anchor``, at a heading of it);
 (e) inline mentions in the prose use today's names: `` `[terrainctl] <command> --opt` ``
-anywhere, and a bare `` `--opt` `` on a command's page, name options ``--help`` shows.
+anywhere, and a bare `` `--opt` `` on a command's page, name options ``--help`` shows;
+every ``--model``, ``--extractor`` and ``--preset`` value is described in its page.
 
 The commands and options come from the live Typer app, so renaming an option makes these
 tests name the page and the line to update.
@@ -315,6 +316,21 @@ def test_the_options_table_lists_each_visible_option_once(name: str) -> None:
     assert sorted(rows) == sorted(visible), f"docs/commands/{name}.md's Options table lacks " + (
         ", ".join(o for o in visible if o not in rows)
     )
+
+
+def test_every_model_extractor_and_preset_is_in_its_page() -> None:
+    from terrainctl.core.models import MODELS
+    from terrainctl.features.registry import EXTRACTORS
+    from terrainctl.synthetic import PRESETS
+
+    for page, option, names in [
+        ("train", "--model", [*MODELS, "auto"]),
+        ("features", "--extractor", list(EXTRACTORS)),
+        ("synth-dataset", "--preset", list(PRESETS)),
+    ]:
+        text = (COMMAND_DOCS / f"{page}.md").read_text()
+        missing = [n for n in names if f"`{n}`" not in text]
+        assert not missing, f"docs/commands/{page}.md does not describe {option} {missing}"
 
 
 def test_the_shell_examples_name_real_commands_and_options() -> None:
