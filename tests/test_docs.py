@@ -8,7 +8,8 @@ synopsis brackets), parses as that command would parse it; (d) every relative li
 README.md and docs/ points at a file (and, for ``page.md#anchor``, at a heading of it);
 (e) inline mentions in the prose use today's names: `` `[terrainctl] <command> --opt` ``
 anywhere, and a bare `` `--opt` `` on a command's page, name options ``--help`` shows;
-every ``--model``, ``--extractor`` and ``--preset`` value is described in its page.
+every ``--model``, ``--extractor`` and ``--preset`` value is described in its page, and
+docs/architecture.md's tree has a line for every module.
 
 The commands and options come from the live Typer app, so renaming an option makes these
 tests name the page and the line to update.
@@ -331,6 +332,21 @@ def test_every_model_extractor_and_preset_is_in_its_page() -> None:
         text = (COMMAND_DOCS / f"{page}.md").read_text()
         missing = [n for n in names if f"`{n}`" not in text]
         assert not missing, f"docs/commands/{page}.md does not describe {option} {missing}"
+
+
+def test_architecture_lists_every_module() -> None:
+    text = (DOCS / "architecture.md").read_text()
+    tree = text.split("## The tree", 1)[1].split("\n## ", 1)[0]
+    package = ROOT / "src" / "terrainctl"
+    missing = []
+    for path in sorted(package.rglob("*.py")):
+        rel = path.relative_to(package)
+        folder = f"{rel.parent}/" if rel.parent != Path() else ""
+        if not re.search(rf"(?m)^\s+{re.escape(path.name)}\s", tree) or (
+            folder and not re.search(rf"(?m)^\s+{re.escape(rel.parent.name)}/", tree)
+        ):
+            missing.append(f"{folder}{path.name}")
+    assert not missing, f"docs/architecture.md's tree lacks {missing}: add one line each"
 
 
 def test_the_shell_examples_name_real_commands_and_options() -> None:
