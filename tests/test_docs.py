@@ -259,7 +259,7 @@ def stale_mentions(path: Path, commands: dict[str, Any], own: str | None) -> lis
     visible = {name: {*visible_options(c), "-o", "--help"} for name, c in commands.items()}
     anywhere = set().union(*visible.values())
     problems = []
-    for span in re.findall(r"`([^`\n]+)`", _prose(path.read_text())):
+    for span in re.findall(r"`([^`]+)`", _prose(path.read_text())):
         words = span.split()
         words = words[1:] if words[:1] == ["terrainctl"] else words
         if words and words[0] in commands:
