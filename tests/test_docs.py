@@ -3,9 +3,10 @@
 (a) every command has ``docs/commands/<name>.md``; (b) every visible long option of a
 command appears in its page, and the page's Options table lists exactly those; (c) every
 ``terrainctl <command>`` in a shell example of README.md and docs/ names a real command and
-only options it has (hidden aliases allowed) and, where the example is concrete (no
-synopsis brackets), parses as that command would parse it; (d) every relative link in
-README.md and docs/ points at a file (and, for ``page.md#anchor``, at a heading of it);
+only options it has (a recorded run may use a hidden deprecated alias, a synopsis shows
+today's names) and, where the example is concrete (no synopsis brackets), parses as that
+command would parse it; (d) every relative link in README.md and docs/ points at a file
+(and, for ``page.md#anchor``, at a heading of it);
 (e) inline mentions in the prose use today's names: `` `[terrainctl] <command> --opt` ``
 anywhere, and a bare `` `--opt` `` on a command's page, name options ``--help`` shows;
 every ``--model``, ``--extractor`` and ``--preset`` value is described in its page, and
@@ -21,9 +22,10 @@ import re
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import pytest
+import typer
 import typer.main
 
 from terrainctl.cli import app
@@ -68,6 +70,17 @@ def all_options(command: Any) -> set[str]:
         if param.param_type_name == "option":
             names |= {*param.opts, *param.secondary_opts}
     return names
+
+
+def _short(command: Any) -> set[str]:
+    """The visible one-letter names (``-o``)."""
+    return {
+        o
+        for param in command.params
+        if param.param_type_name == "option" and not getattr(param, "hidden", False)
+        for o in param.opts
+        if not o.startswith("--")
+    }
 
 
 def mentions(text: str, option: str) -> bool:
@@ -181,15 +194,23 @@ def check_example(example: Example, commands: dict[str, Any]) -> list[str]:
         if name not in commands:
             problems.append(f"{where}: `terrainctl {name}` is not a command ({example.text})")
             continue
-        known = all_options(commands[name])
+        # a recorded run may use a deprecated (hidden) alias; a synopsis shows today's names
+        synopsis = SYNOPSIS.search(" ".join(args[1:])) is not None
+        command = commands[name]
+        known = (
+            {*visible_options(command), *_short(command), "--help"}
+            if synopsis
+            else all_options(command)
+        )
         for token in args[1:]:
             option = token.lstrip("[(").rstrip("])….").split("=", 1)[0]
             if re.match(r"--?[A-Za-z]", option) and option not in known:
+                what = "shows" if synopsis else "has"
                 problems.append(
-                    f"{where}: `terrainctl {name}` has no option {option} ({example.text})"
+                    f"{where}: `terrainctl {name}` {what} no option {option} ({example.text})"
                 )
-        if not SYNOPSIS.search(" ".join(args[1:])) and not problems:
-            problems += _parse(commands[name], name, args[1:], where)
+        if not synopsis and not problems:
+            problems += _parse(command, name, args[1:], where)
     return problems
 
 
@@ -402,11 +423,31 @@ def test_the_example_checker_sees_a_wrong_option_and_command(tmp_path: Path) -> 
     ]
     problems = [p for e in examples for p in check_example(e, _commands())]
     assert len(problems) == 4, problems
-    assert "page.md:2: `terrainctl ingest` has no option --no-such-flag" in problems[0]
+    assert "page.md:2: `terrainctl ingest` shows no option --no-such-flag" in problems[0]
     assert "page.md:4: `terrainctl energize` is not a command" in problems[1]
     assert "page.md:8: `terrainctl evaluate m.skops f.parquet --min-accuracy lots`" in problems[2]
     assert "does not parse" in problems[2]
-    assert "page.md:11: `terrainctl evaluate` has no option --gone" in problems[3]
+    assert "page.md:11: `terrainctl evaluate` shows no option --gone" in problems[3]
+
+
+def test_a_synopsis_shows_todays_names_a_recorded_run_may_use_an_alias() -> None:
+    demo = typer.Typer()
+
+    @demo.command()
+    def run(
+        new: Annotated[int, typer.Option("-n", "--new")] = 0,
+        old: Annotated[int, typer.Option("--old", hidden=True)] = 0,
+    ) -> None: ...
+
+    @demo.command()
+    def other() -> None: ...
+
+    commands = dict(typer.main.get_command(demo).commands)  # type: ignore[attr-defined]
+    assert visible_options(commands["run"]) == ["--new"]
+    assert check_example(Example("p.md", 1, "terrainctl run --old 3 -n 1"), commands) == []
+    assert check_example(Example("p.md", 2, "terrainctl run [--new N] [-n N]"), commands) == []
+    (problem,) = check_example(Example("p.md", 3, "terrainctl run [--old N]"), commands)
+    assert problem.startswith("p.md:3: `terrainctl run` shows no option --old")
 
 
 def test_the_option_checks_see_a_missing_and_a_stale_row() -> None:
