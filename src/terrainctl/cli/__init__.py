@@ -93,7 +93,7 @@ class _RichProgress:
 
 SCHEDULER_HELP = (
     "Run on Dask: tcp://HOST:PORT of a `dask scheduler`, or local:N for a LocalCluster of N "
-    "processes \\[env: TERRAINCTL_SCHEDULER]."
+    "processes [env: TERRAINCTL_SCHEDULER]."
 )
 # --keep-going of the commands that ingest a raw dataset themselves (features, train, ...)
 KeepGoingRaw = Annotated[
@@ -202,7 +202,7 @@ def ingest(
         str | None,
         typer.Option(
             "--ros-distro",
-            help="ROS 2 typestore for files that store no message definitions \\[default: humble].",
+            help="ROS 2 typestore for files that store no message definitions [default: humble].",
         ),
     ] = None,
     label_from: Annotated[
@@ -215,7 +215,7 @@ def ingest(
     ] = None,
     jobs: Annotated[
         int | None,
-        typer.Option("--jobs", help="Recordings ingested in parallel \\[default: all cores]."),
+        typer.Option("--jobs", help="Recordings ingested in parallel [default: all cores]."),
     ] = None,
     scheduler: Annotated[str | None, typer.Option("--scheduler", help=SCHEDULER_HELP)] = None,
     as_json: Annotated[
@@ -379,8 +379,8 @@ def features(
     """Compute features: one Parquet table per extractor (and modality), one row per sample.
 
     Without --extractor, each capture modality gets its default extractor (ft:
-    tactile-stats+fft, imu / joints: signal-window, depth: depth-quadtree, ...). Every extractor:
-    docs/commands/features.md.
+    tactile-stats+fft, imu / joints: signal-window, depth: depth-quadtree, ...). See README
+    for every extractor.
     """
     from terrainctl.stages.features import ensure_captures, extract_features, load_params
 
