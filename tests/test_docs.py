@@ -8,7 +8,7 @@ today's names) and, where the example is concrete (no synopsis brackets), parses
 command would parse it; (d) every relative link in README.md and docs/ points at a file
 (and, for ``page.md#anchor``, at a heading of it);
 (e) inline mentions in the prose use today's names: `` `[terrainctl] <command> --opt` ``
-anywhere, and a bare `` `--opt` `` on a command's page, name options ``--help`` shows;
+anywhere, and a bare `` `--opt` `` on that command's page, name options ``--help`` shows;
 every ``--model``, ``--extractor`` and ``--preset`` value is described in its page, and
 docs/architecture.md's tree has a line for every module.
 
@@ -275,10 +275,10 @@ def broken_links(path: Path) -> list[str]:
 def stale_mentions(path: Path, commands: dict[str, Any], own: str | None) -> list[str]:
     """Inline code spans of the prose that name an option no command shows any more.
 
-    ``own``: the command whose page ``path`` is (its bare `` `--opt` `` spans are checked).
+    ``own``: the command whose page ``path`` is: its bare `` `--opt` `` spans are that
+    command's options (another command's are written `` `train --opt` ``).
     """
     visible = {name: {*visible_options(c), "-o", "--help"} for name, c in commands.items()}
-    anywhere = set().union(*visible.values())
     problems = []
     for span in re.findall(r"`([^`]+)`", _prose(path.read_text())):
         words = span.split()
@@ -289,8 +289,8 @@ def stale_mentions(path: Path, commands: dict[str, Any], own: str | None) -> lis
             problems += [f"{_rel(path)}: `{span}`: {words[0]} shows no option {o}" for o in bad]
         elif own and words and re.match(r"--[A-Za-z]", words[0]):
             option = words[0].rstrip(",.").split("=")[0]
-            if option not in anywhere:
-                problems.append(f"{_rel(path)}: `{span}`: no command shows {option}")
+            if option not in visible[own]:
+                problems.append(f"{_rel(path)}: `{span}`: {own} shows no option {option}")
     return problems
 
 
@@ -472,7 +472,7 @@ def test_the_mention_checker_sees_a_stale_name(tmp_path: Path) -> None:
     )
     assert stale_mentions(page, _commands(), "fuse") == [
         "fuse.md: `terrainctl evaluate --probs-gone P`: evaluate shows no option --probs-gone",
-        "fuse.md: `--no-such`: no command shows --no-such",
+        "fuse.md: `--no-such`: fuse shows no option --no-such",
     ]
 
 
