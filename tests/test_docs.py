@@ -234,15 +234,17 @@ def _all_examples() -> list[Example]:
 
 
 def _prose(text: str) -> str:
-    """The text outside fenced code blocks."""
+    """The text outside fenced code blocks (those lines blanked, so line numbers hold)."""
     keep, inside = [], False
     for line in text.splitlines():
-        if FENCE.match(line):
-            inside = not inside
-            continue
-        if not inside:
-            keep.append(line)
+        fence = FENCE.match(line) is not None
+        inside = inside != fence
+        keep.append("" if inside or fence else line)
     return "\n".join(keep)
+
+
+def _line(text: str, offset: int) -> int:
+    return text.count("\n", 0, offset) + 1
 
 
 def slug(heading: str) -> str:
@@ -256,16 +258,17 @@ def anchors(path: Path) -> set[str]:
 
 def broken_links(path: Path) -> list[str]:
     problems = []
-    for match in LINK.finditer(_prose(path.read_text())):
-        target = match["target"]
+    prose = _prose(path.read_text())
+    for match in LINK.finditer(prose):
+        target, where = match["target"], f"{_rel(path)}:{_line(prose, match.start())}"
         if re.match(r"[a-z]+:", target):
             continue
         file, _, anchor = target.partition("#")
         dest = (path.parent / file).resolve() if file else path
         if not dest.exists():
-            problems.append(f"{_rel(path)}: link {target} points at no file")
+            problems.append(f"{where}: link {target} points at no file")
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
-            problems.append(f"{_rel(path)}: link {target}: {dest.name} has no heading #{anchor}")
+            problems.append(f"{where}: link {target}: {dest.name} has no heading #{anchor}")
     return problems
 
 
@@ -280,17 +283,19 @@ def stale_mentions(path: Path, commands: dict[str, Any], own: str | None) -> lis
     """
     visible = {name: {*visible_options(c), "-o", "--help"} for name, c in commands.items()}
     problems = []
-    for span in re.findall(r"`([^`]+)`", _prose(path.read_text())):
+    prose = _prose(path.read_text())
+    for match in re.finditer(r"`([^`]+)`", prose):
+        span, where = match[1], f"{_rel(path)}:{_line(prose, match.start())}"
         words = span.split()
         words = words[1:] if words[:1] == ["terrainctl"] else words
         if words and words[0] in commands:
             options = [w.strip("[](),.…").split("=")[0] for w in words[1:]]
             bad = [o for o in options if re.match(r"--?[A-Za-z]", o) and o not in visible[words[0]]]
-            problems += [f"{_rel(path)}: `{span}`: {words[0]} shows no option {o}" for o in bad]
+            problems += [f"{where}: `{span}`: {words[0]} shows no option {o}" for o in bad]
         elif own and words and re.match(r"--[A-Za-z]", words[0]):
             option = words[0].rstrip(",.").split("=")[0]
             if option not in visible[own]:
-                problems.append(f"{_rel(path)}: `{span}`: {own} shows no option {option}")
+                problems.append(f"{where}: `{span}`: {own} shows no option {option}")
     return problems
 
 
@@ -467,12 +472,12 @@ def test_the_option_checks_see_a_missing_and_a_stale_row() -> None:
 def test_the_mention_checker_sees_a_stale_name(tmp_path: Path) -> None:
     page = tmp_path / "fuse.md"
     page.write_text(
-        "Use `--rule all`, `train --oof-probs X`, `terrainctl evaluate --probs-gone P` "
+        "Use `--rule all`, `train --oof-probs X`, `terrainctl evaluate --probs-gone P`\n"
         "and `--no-such`; `make demo --x` is not ours.\n```\n`--in-code`\n```\n"
     )
     assert stale_mentions(page, _commands(), "fuse") == [
-        "fuse.md: `terrainctl evaluate --probs-gone P`: evaluate shows no option --probs-gone",
-        "fuse.md: `--no-such`: fuse shows no option --no-such",
+        "fuse.md:1: `terrainctl evaluate --probs-gone P`: evaluate shows no option --probs-gone",
+        "fuse.md:2: `--no-such`: fuse shows no option --no-such",
     ]
 
 
@@ -483,5 +488,7 @@ def test_the_link_checker_sees_a_missing_file_and_anchor(tmp_path: Path) -> None
         "[ok](b.md#topics--modalities-terrainctltoml) [web](https://example.org/x)\n"
         "[gone](c.md) [no anchor](b.md#nope)\n```\n[in code](d.md)\n```\n"
     )
-    problems = [p.split(": ", 1)[1] for p in broken_links(page)]
-    assert problems == ["link c.md points at no file", "link b.md#nope: b.md has no heading #nope"]
+    assert broken_links(page) == [
+        "a.md:2: link c.md points at no file",
+        "a.md:2: link b.md#nope: b.md has no heading #nope",
+    ]
