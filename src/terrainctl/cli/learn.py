@@ -61,9 +61,7 @@ def train(
     model: Annotated[
         str,
         typer.Option(
-            "--model",
-            help="Model name (docs/commands/train.md), or auto: the best of a grouped-CV "
-            "portfolio.",
+            "--model", help="Model name (see README), or auto: the best of a grouped-CV portfolio."
         ),
     ] = "svm-rbf",
     extractor: Annotated[
@@ -127,7 +125,7 @@ def train(
         typer.Option(
             "--scheduler",
             help="Fit the folds on Dask (joblib's dask backend): tcp://HOST:PORT or local:N "
-            "\\[env: TERRAINCTL_SCHEDULER].",
+            "[env: TERRAINCTL_SCHEDULER].",
         ),
     ] = None,
     repeat: Annotated[
