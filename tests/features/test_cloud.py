@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from terrainctl.features import cloud
 from terrainctl.features._open3d import open3d
 from terrainctl.features.cloud import (
     CLOUD_NAMES,
+    _fine_normals,
     _icp_to_ground,
+    _smallest_eigenvectors,
     centre_index,
     cloud_patch,
     cloud_patches,
@@ -217,3 +220,101 @@ def test_batch_marks_invalid_rows() -> None:
 def test_bad_input_raises(points: F64, kw: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         cloud_patch(points, **kw)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- Open3D reference
+# The previous implementation, kept here: Open3D's own ICP (KD-tree correspondences) and
+# estimate_normals over the whole crop + margin; the fast path must give the same features.
+
+
+def icp_open3d(aligned: F64, max_dist: float, half_extent: float) -> F64:
+    o3d = open3d()
+    reg = o3d.pipelines.registration
+    source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(aligned))
+    criteria = reg.ICPConvergenceCriteria(relative_fitness=cloud.ICP_TOL,
+                                          relative_rmse=cloud.ICP_TOL,
+                                          max_iteration=cloud.ICP_MAX_ITER)  # fmt: skip
+    with cloud._one_thread():
+        result = reg.registration_icp(source, cloud._ground_grid(half_extent), max_dist,
+                                      np.eye(4), reg.TransformationEstimationPointToPlane(),
+                                      criteria)  # fmt: skip
+    t = np.asarray(result.transformation)
+    out: F64 = aligned @ t[:3, :3].T + t[:3, 3]
+    return out
+
+
+def normals_open3d(local: F64, radius: float) -> F64:
+    o3d = open3d()
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(local))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(radius))
+    pc.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
+    out: F64 = np.asarray(pc.normals)
+    return out
+
+
+def aligned_patch(seed: int) -> F64:
+    """A rough, tilted, offset 14 cm ground patch (N, 3) m, ground frame."""
+    xy = scatter(12_000, half=0.07, seed=seed)
+    a, b = np.radians(2.0), np.radians(-1.5)
+    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    out: F64 = np.column_stack([xy, rough(xy) + 0.002]) @ (ry @ rx).T
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_icp_matches_open3d_registration_icp(seed: int) -> None:
+    patch = aligned_patch(seed)
+    far = patch.copy()
+    far[:40, 2] += 0.08  # outliers beyond the 5 cm correspondence distance
+    for pts in (patch, far):
+        np.testing.assert_allclose(_icp_to_ground(pts, 0.05, 0.12),
+                                   icp_open3d(pts, 0.05, 0.12), rtol=0, atol=1e-13)  # fmt: skip
+
+
+def test_fine_normals_match_open3d_estimate_normals() -> None:
+    local = aligned_patch(2)
+    local = np.vstack([local, [[0.5, 0.5, 0.0], [0.5, 0.505, 0.0]]])  # 2 lone points
+    query = np.abs(local[:, 0]) <= 0.04
+    query[-2:] = True
+    ours = _fine_normals(local, query, 0.01)
+    ref = normals_open3d(local, 0.01)[query]
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(ours[-2:], [[0.0, 0.0, 1.0]] * 2)  # fewer than 3 neighbours
+
+
+def test_smallest_eigenvectors_hand_cases() -> None:
+    rng = np.random.default_rng(0)
+    q = np.linalg.qr(rng.normal(size=(50, 3, 3)))[0]
+    evals = np.sort(rng.uniform(0.0, 1.0, (50, 3)), axis=1)
+    evals[:10, 0] = 0.0  # exactly planar neighbourhoods
+    evals[10:20, 1] = evals[10:20, 0] * (1 + 1e-9)  # a line: two equal small eigenvalues
+    cov = np.einsum("kij,kj,klj->kil", q, evals, q)
+    got = _smallest_eigenvectors(cov)
+    want = q[:, :, 0]
+    good = slice(20, 50)
+    np.testing.assert_allclose(np.abs((got[good] * want[good]).sum(axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.abs((got[:10] * want[:10]).sum(axis=1)), 1.0, atol=1e-12)
+    # the line: any unit vector in the plane of the two small eigenvalues
+    np.testing.assert_allclose(np.abs((got[10:20] * q[10:20, :, 2]).sum(axis=1)), 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-12)
+    special = np.array([np.zeros((3, 3)), np.diag([2.0, 1.0, 3.0]), np.diag([1.0, 1.0, 1.0]),
+                        np.diag([0.5, 2.0, 2.0])])  # fmt: skip
+    np.testing.assert_array_equal(_smallest_eigenvectors(special),
+                                  [[0, 0, 1], [0, 1, 0], [0, 0, 1], [1, 0, 0]])  # fmt: skip
+
+
+def test_cloud_patch_matches_the_open3d_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    from terrainctl.core.terrains import TERRAINS
+    from terrainctl.synthetic.walas12_vision import vision_spot
+
+    spots = [vision_spot(TERRAINS[k], session=0, spot=k, light="daylight", seed=0)[0]
+             for k in (2, 8)]  # fmt: skip
+    spots.append(view(scatter(24_000, seed=1), rough(scatter(24_000, seed=1)), roll_deg=20.0))
+    fast = [feats(p) for p in spots]
+    monkeypatch.setattr(cloud, "_icp_to_ground", icp_open3d)
+    monkeypatch.setattr(cloud, "_fine_normals",
+                        lambda local, query, r: normals_open3d(local, r)[query])  # fmt: skip
+    for p, f in zip(spots, fast, strict=True):
+        np.testing.assert_allclose(f, feats(p), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(f, feats(p), rtol=1e-9)

@@ -36,15 +36,21 @@ forward, metres; the camera sits at the origin):
    the residual is the height ``Z``, so ICP is a Gauss-Newton least-squares fit of the
    ground plane to the points within ``patch_size / 2`` of it (tilt about X and Y, offset in
    Z; yaw and in-plane shift have zero Jacobian, Open3D's LDLT solve leaves them 0, and
-   only composing the tilts adds a second-order yaw). It converges in ~5 iterations. It runs
-   with one Open3D thread: with two, its parallel reductions gave different bits run to run.
+   only composing the tilts adds a second-order yaw). It converges in 2-5 iterations. The
+   loop is ``registration_icp``'s, each step Open3D's ``compute_transformation``; the
+   nearest grid node of a point is found by rounding its X, Y to the grid (the grid is
+   regular: a KD-tree finds the same node, at ~90 % of ICP's time). It runs with one Open3D
+   thread: with two, its parallel reductions gave different bits run to run.
 7. **Crop** to ``|X|, |Y| <= patch_size / 2``; fewer than ``min_points`` points → ``None``.
-8. **Fine normals**: Open3D ``estimate_normals`` with ``KDTreeSearchParamRadius(fine_radius)``
-   on the crop plus a ``fine_radius`` margin, so that every cropped point sees its whole
-   neighbourhood (normals of the crop alone are biased at its border: on walas12 clouds the
-   normal spreads came out 5-17 % larger, for 22 % less time), oriented to +Z
-   (``orient_normals_to_align_with_direction``). A point with fewer than 3 neighbours gets
-   Open3D's fallback normal (0, 0, 1).
+8. **Fine normals**: Open3D's ``estimate_normals`` estimator with
+   ``KDTreeSearchParamRadius(fine_radius)``, oriented to +Z
+   (``orient_normals_to_align_with_direction``), for the cropped points, each seeing its
+   neighbours in the crop plus a ``fine_radius`` margin (normals of the crop alone are biased
+   at its border: on walas12 clouds the normal spreads came out 5-17 % larger). Only the
+   cropped points' normals are computed, from one SciPy KD-tree pair query over crop + margin
+   (:func:`_fine_normals`; same neighbours, same covariance, features within 1e-12 of
+   Open3D's on walas12 clouds). A point with fewer than 3 neighbours gets Open3D's fallback
+   normal (0, 0, 1).
 9. **Features**: population standard deviations (ddof = 0) of X, Y, Z (m) and of the
    normal components (unitless) over the cropped points, in :data:`CLOUD_NAMES` order.
 
@@ -155,30 +161,130 @@ def _one_thread() -> Iterator[None]:
 
 
 def _icp_to_ground(aligned: F64, max_dist: float, half_extent: float) -> F64:
-    """Point-to-plane ICP of ``aligned`` (N, 3) m against the plane Z = 0 → (N, 3) m."""
+    """Point-to-plane ICP of ``aligned`` (N, 3) m against the plane Z = 0 → (N, 3) m.
+
+    Open3D's ``registration_icp`` loop (correspondences, ``compute_transformation``, the
+    same stopping rule on fitness and RMSE) with the ground grid's nearest node found by
+    rounding: the grid is regular, so its KD-tree search (~90 % of the time) gives the same
+    node.
+    """
     o3d = open3d()
     reg = o3d.pipelines.registration
+    target = _ground_grid(half_extent)
+    n = math.ceil(half_extent / GRID_STEP)
+    estimation = reg.TransformationEstimationPointToPlane()
     source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(aligned))
-    criteria = reg.ICPConvergenceCriteria(
-        relative_fitness=ICP_TOL, relative_rmse=ICP_TOL, max_iteration=ICP_MAX_ITER
-    )
+    moving = np.asarray(source.points)  # a view: follows ``source.transform``
+    limit = max_dist * max_dist
+
+    def match() -> tuple[Any, float, float]:
+        """Correspondences (source row, grid node), fitness, inlier RMSE (m)."""
+        ix = np.clip(np.rint(moving[:, 0] / GRID_STEP), -n, n)
+        iy = np.clip(np.rint(moving[:, 1] / GRID_STEP), -n, n)
+        d2 = (moving[:, 0] - ix * GRID_STEP) ** 2 + (moving[:, 1] - iy * GRID_STEP) ** 2
+        d2 += moving[:, 2] ** 2
+        ok = d2 < limit  # nanoflann keeps distances strictly below the radius
+        rows = np.flatnonzero(ok)
+        node = (iy[ok] + n) * (2 * n + 1) + (ix[ok] + n)
+        pairs = np.column_stack([rows, node]).astype(np.int32)
+        if not len(rows):
+            return pairs, 0.0, 0.0
+        return pairs, len(rows) / len(moving), math.sqrt(float(d2[ok].sum()) / len(rows))
+
+    transformation = np.eye(4)
     with _one_thread():
-        result = reg.registration_icp(
-            source, _ground_grid(half_extent), max_dist, np.eye(4),
-            reg.TransformationEstimationPointToPlane(), criteria,
-        )  # fmt: skip
-    t = np.asarray(result.transformation, dtype=np.float64)
+        pairs, fitness, rmse = match()
+        for _ in range(ICP_MAX_ITER):
+            corres = o3d.utility.Vector2iVector(pairs)
+            update = np.asarray(estimation.compute_transformation(source, target, corres))
+            transformation = update @ transformation
+            source.transform(update)
+            previous = (fitness, rmse)
+            pairs, fitness, rmse = match()
+            if abs(previous[0] - fitness) < ICP_TOL and abs(previous[1] - rmse) < ICP_TOL:
+                break
+    t = transformation
     moved: F64 = aligned @ t[:3, :3].T + t[:3, 3]
     return moved
 
 
-def _fine_normals(points: F64, radius: float) -> F64:
-    """Open3D normals (N, 3) at ``radius`` m of ``points`` (N, 3), oriented to +Z."""
-    o3d = open3d()
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(radius))
-    cloud.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
-    return np.asarray(cloud.normals, dtype=np.float64)
+def _fine_normals(local: F64, query: NDArray[np.bool_], radius: float) -> F64:
+    """Normals (Q, 3) of the ``query`` rows of ``local`` (N, 3) m, neighbours from all of it.
+
+    Open3D's ``estimate_normals(KDTreeSearchParamRadius(radius))`` then
+    ``orient_normals_to_align_with_direction(+Z)``, for the queried points only: the
+    neighbours are the points within ``radius`` (the point itself included), the covariance
+    is formed from the neighbourhood's mean moments as Open3D forms it, the normal is the
+    eigenvector of its smallest eigenvalue, flipped to ``nz >= 0``; fewer than 3 neighbours
+    (or a zero covariance) give (0, 0, 1). All neighbour pairs come from one SciPy KD-tree
+    query (Open3D searches point by point and has no call for a subset of query points).
+    """
+    from scipy.sparse import coo_array
+    from scipy.spatial import cKDTree
+
+    rows = np.flatnonzero(query)
+    pairs = cKDTree(local).query_pairs(radius, output_type="ndarray")
+    x, y, z = local[:, 0], local[:, 1], local[:, 2]
+    moments = np.column_stack([np.ones(len(local)), x, y, z, x * x, x * y, x * z, y * y,
+                               y * z, z * z])  # fmt: skip
+    # each pair adds each point's moments to the other's sums
+    near = coo_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(local),) * 2)
+    sums = (moments + near @ moments + near.T @ moments)[rows]
+    count = sums[:, 0]
+    c = sums[:, 1:] / count[:, None]
+    cov = np.empty((len(rows), 3, 3))
+    cov[:, 0, 0] = c[:, 3] - c[:, 0] * c[:, 0]
+    cov[:, 1, 1] = c[:, 6] - c[:, 1] * c[:, 1]
+    cov[:, 2, 2] = c[:, 8] - c[:, 2] * c[:, 2]
+    cov[:, 0, 1] = cov[:, 1, 0] = c[:, 4] - c[:, 0] * c[:, 1]
+    cov[:, 0, 2] = cov[:, 2, 0] = c[:, 5] - c[:, 0] * c[:, 2]
+    cov[:, 1, 2] = cov[:, 2, 1] = c[:, 7] - c[:, 1] * c[:, 2]
+    normals = _smallest_eigenvectors(cov)
+    normals[count < 3] = (0.0, 0.0, 1.0)
+    normals[normals[:, 2] < 0] *= -1.0
+    return normals
+
+
+def _smallest_eigenvectors(cov: F64) -> F64:
+    """Unit eigenvectors (K, 3) of the smallest eigenvalue of symmetric ``cov`` (K, 3, 3).
+
+    Closed form (eigenvalues from the characteristic cubic, the eigenvector as the longest
+    cross product of two rows of ``cov - λ I``), ~10x faster than batched ``eigh`` on 3 × 3
+    matrices; rows where that is ill-conditioned (the two smallest eigenvalues within ~1e-6
+    of the largest) go to ``numpy.linalg.eigh``. A zero matrix gives (0, 0, 1), a diagonal
+    one the axis of its smallest entry (the last of equal ones), as Open3D.
+    """
+    scale = np.abs(cov).reshape(len(cov), 9).max(axis=1)
+    zero = scale == 0
+    a = cov / np.where(zero, 1.0, scale)[:, None, None]
+    q = np.trace(a, axis1=1, axis2=2) / 3.0
+    b = a - q[:, None, None] * np.eye(3)
+    p = np.sqrt((b * b).sum(axis=(1, 2)) / 6.0)
+    flat = p == 0  # a multiple of the identity
+    b00, b11, b22 = b[:, 0, 0], b[:, 1, 1], b[:, 2, 2]
+    b01, b02, b12 = b[:, 0, 1], b[:, 0, 2], b[:, 1, 2]
+    det = (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+           + b02 * (b01 * b12 - b11 * b02)) / np.where(flat, 1.0, p) ** 3  # fmt: skip
+    angle = np.arccos(np.clip(0.5 * det, -1.0, 1.0)) / 3.0
+    smallest = q + 2.0 * p * np.cos(angle + 2.0 * np.pi / 3.0)
+    m = a - smallest[:, None, None] * np.eye(3)
+    crosses = np.stack([np.cross(m[:, 0], m[:, 1]), np.cross(m[:, 0], m[:, 2]),
+                        np.cross(m[:, 1], m[:, 2])], axis=1)  # fmt: skip
+    length2 = (crosses * crosses).sum(axis=2)
+    best = np.argmax(length2, axis=1)
+    pick = np.arange(len(cov))
+    out: F64 = crosses[pick, best] / np.sqrt(np.maximum(length2[pick, best], 1e-300))[:, None]
+    shaky = ~zero & (length2[pick, best] < 1e-12)
+    if shaky.any():
+        out[shaky] = np.linalg.eigh(a[shaky])[1][:, :, 0]
+    diagonal = ~zero & (np.abs(a[:, [0, 0, 1], [1, 2, 2]]).max(axis=1) == 0)
+    if diagonal.any():
+        d = np.diagonal(a[diagonal], axis1=1, axis2=2)
+        axis = np.where((d[:, 0] < d[:, 1]) & (d[:, 0] < d[:, 2]), 0,
+                        np.where((d[:, 1] < d[:, 0]) & (d[:, 1] < d[:, 2]), 1, 2))  # fmt: skip
+        out[diagonal] = np.eye(3)[axis]
+    out[zero] = (0.0, 0.0, 1.0)
+    return out
 
 
 def cloud_patch(
@@ -238,7 +344,7 @@ def cloud_patch(
     inside = (np.abs(local[:, 0]) <= half) & (np.abs(local[:, 1]) <= half)
     if int(inside.sum()) < min_points:
         return None
-    normals = _fine_normals(local, fine_radius)[inside]
+    normals = _fine_normals(local, inside, fine_radius)
     return np.concatenate([local[inside].std(axis=0), normals.std(axis=0)])
 
 
