@@ -81,16 +81,25 @@ def _whole_batch_reference(x: np.ndarray, bins: int = 24) -> tuple[np.ndarray, n
     return s, f
 
 
-@pytest.mark.parametrize("n_windows", [1, 53, 54, 55, 200])
+@pytest.mark.parametrize("n_windows", [1, 12, 13, 14, 200])
 def test_cache_sized_blocks_give_the_whole_batch_bits(n_windows: int) -> None:
-    # 6x400 float64 windows come in blocks of 54: batches below, at and across block edges
+    # 6x400 float64 windows come in blocks of 13: batches below, at and across block edges
     rng = np.random.default_rng(n_windows)
     x = rng.gamma(2.0, size=(n_windows, 6, 400)) * 7.0 - 3.0
     x[0, 2] = 1.5  # a constant channel: a valid window, its channel's four values 0
+    if n_windows > 12:
+        # nearly constant channels on both sides of the 1e-12 flatness threshold
+        ramp = np.linspace(-1.0, 1.0, 400)
+        x[11, 0] = 1e6 * (1.0 + 1e-13 * ramp)  # relative std ~6e-14: flat
+        x[11, 1] = 1e6 * (1.0 + 1e-11 * ramp)  # ~6e-12: not flat
+        x[12, 3] = -2.0
+        x[12, 3, 7] = -2.0 + 1e-12
     stats_ref, fft_ref = _whole_batch_reference(x)
     feats, valid = tactile_stats(x)
     assert np.array_equal(feats, stats_ref) and valid.all()
     assert np.array_equal(feats[0, 8:12], np.zeros(4)) and np.all(feats[0, :8] != 0)
+    if n_windows > 12:
+        assert np.array_equal(feats[11, :4], np.zeros(4)) and feats[11, 4] > 0
     assert np.array_equal(tactile_fft(x), fft_ref)
     x32 = x.astype(np.float32)  # converted block by block, same as converting first
     assert np.array_equal(tactile_stats(x32)[0], _whole_batch_reference(x32.astype(np.float64))[0])

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 STATS = ("var", "skew", "kurt", "m5")
 
 
-BLOCK_BYTES = 1 << 20  # float64 bytes of windows processed at once: the block stays in cache
+BLOCK_BYTES = 1 << 18  # float64 bytes of windows processed at once: block + scratch stay in cache
 
 
 def check_windows(windows: NDArray[np.floating], min_samples: int) -> NDArray[np.floating]:
@@ -43,10 +43,15 @@ def _blocks(x: NDArray[np.floating]) -> Iterator[tuple[slice, NDArray[np.float64
     bits as one call over all windows; one block's temporaries stay in cache (one call of
     10k windows otherwise streams ~200 MB through memory per temporary).
     """
-    step = max(1, BLOCK_BYTES // (8 * x.shape[1] * x.shape[2]))
+    step = _step(x)
     for k in range(0, len(x), step):
         rows = slice(k, k + step)
         yield rows, np.asarray(x[rows], dtype=np.float64)
+
+
+def _step(x: NDArray[np.floating]) -> int:
+    """Windows per block."""
+    return max(1, BLOCK_BYTES // (8 * int(x.shape[1]) * int(x.shape[2])))
 
 
 def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -56,40 +61,71 @@ def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     ``valid`` is all True (a constant channel has skewness and kurtosis 0), kept for callers.
     """
     x = check_windows(windows, 2)
-    out = np.empty((len(x), 4 * x.shape[1]), dtype=np.float64)
-    valid = np.empty(len(x), dtype=np.bool_)
+    w, c, n = x.shape
+    moments = np.empty((4, w, c), dtype=np.float64)  # m2, m3, m4, m5
+    mean = np.empty((w, c), dtype=np.float64)
+    # three scratch blocks for all blocks of the call: fresh ones cost page faults each time
+    d, t, u = (np.empty((min(_step(x), w), c, n)) for _ in range(3))
     for rows, block in _blocks(x):
-        out[rows], valid[rows] = _stats_block(block)
-    return out, valid
-
-
-def _stats_block(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """:func:`tactile_stats` of one block (B, C, N), reusing two temporaries in place."""
-    d = x - x.mean(axis=2, keepdims=True)
-    t = d * d
-    m2 = t.mean(axis=2)
-    m3 = (t * d).mean(axis=2)
-    np.multiply(t, t, out=t)  # d⁴
-    m4 = t.mean(axis=2)
-    np.multiply(t, d, out=t)  # d⁵
-    m5 = t.mean(axis=2)
-    flat = np.sqrt(m2) <= 1e-12 * np.abs(x).max(axis=2)  # constant up to rounding
+        b = len(block)
+        _central_moments(block, mean[rows], moments[:, rows], d[:b], t[:b], u[:b])
+    m2, m3, m4, m5 = moments
+    flat = _flat(x, mean, m2)
     safe = np.where(flat, 1.0, m2)
     skew = np.where(flat, 0.0, m3 / safe**1.5)
     kurt = np.where(flat, 0.0, m4 / (safe * safe) - 3.0)
     m2, m5 = np.where(flat, 0.0, m2), np.where(flat, 0.0, m5)
-    out = np.stack([m2, skew, kurt, m5], axis=2).reshape(len(x), 4 * x.shape[1])
-    return out, np.ones(len(x), dtype=bool)
+    out = np.stack([m2, skew, kurt, m5], axis=2).reshape(w, 4 * c)
+    return out, np.ones(w, dtype=bool)
+
+
+def _central_moments(
+    x: NDArray[np.float64], mean: NDArray[np.float64], moments: NDArray[np.float64],
+    d: NDArray[np.float64], t: NDArray[np.float64], u: NDArray[np.float64],
+) -> None:  # fmt: skip
+    """Mean (B, C) and central moments 2..5 (4, B, C) of one block (B, C, N), into the
+    given arrays, with ``d``, ``t``, ``u`` (B, C, N) as scratch."""
+    np.mean(x, axis=2, out=mean)
+    np.subtract(x, mean[:, :, None], out=d)
+    np.multiply(d, d, out=t)  # d²
+    np.mean(t, axis=2, out=moments[0])
+    np.multiply(t, d, out=u)  # d³
+    np.mean(u, axis=2, out=moments[1])
+    np.multiply(t, t, out=t)  # d⁴
+    np.mean(t, axis=2, out=moments[2])
+    np.multiply(t, d, out=t)  # d⁵
+    np.mean(t, axis=2, out=moments[3])
+
+
+def _flat(
+    x: NDArray[np.floating], mean: NDArray[np.float64], m2: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Channels (W, C) constant up to rounding: ``sqrt(m2) <= 1e-12 · max|x|``.
+
+    ``max|x| <= |mean| + sqrt(N · m2)``, so only channels failing ``sqrt(m2) > 2e-12 ·
+    (|mean| + sqrt(N · m2))`` (near-constant or non-finite ones) need ``max|x|`` itself.
+    """
+    sd = np.sqrt(m2)
+    maybe = ~(sd > 2e-12 * (np.abs(mean) + np.sqrt(x.shape[2]) * sd))
+    flat = np.zeros(m2.shape, dtype=np.bool_)
+    if maybe.any():
+        rows, chans = np.nonzero(maybe)
+        peak = np.abs(np.asarray(x[rows, chans], dtype=np.float64)).max(axis=1)
+        flat[rows, chans] = sd[rows, chans] <= 1e-12 * peak
+    return flat
 
 
 def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
     """Per channel ``|FFT|`` bins 1..``bins`` → (W, bins·C), channel by channel."""
     x = check_windows(windows, 2 * bins + 1)
-    out = np.empty((len(x), bins * x.shape[1]), dtype=np.float64)
+    w, c, n = x.shape
+    out = np.empty((w, c, bins), dtype=np.float64)
+    spectrum = np.empty((min(_step(x), w), c, n // 2 + 1), dtype=np.complex128)
     for rows, block in _blocks(x):
-        spectrum = np.fft.rfft(block, axis=2)[:, :, 1 : bins + 1]
-        out[rows] = np.abs(spectrum).reshape(len(block), bins * x.shape[1])
-    return out
+        s = spectrum[: len(block)]
+        np.fft.rfft(block, axis=2, out=s)
+        np.abs(s[:, :, 1 : bins + 1], out=out[rows])
+    return out.reshape(w, bins * c)
 
 
 def stats_names(channels: list[str]) -> list[str]:
