@@ -42,6 +42,7 @@ FT_TOPIC = "/foot/ft"
 FT_ROS2 = FT_ROS1 = "geometry_msgs/msg/WrenchStamped"  # rosbags names both the ROS2 way
 PY = sys.executable
 ROWS: list[dict[str, Any]] = []
+TACTILE_BATCHES = (10, 100, 1000, 10_000)  # windows per call: the goal holds for any batch
 
 
 # --------------------------------------------------------------------------- machine
@@ -318,8 +319,9 @@ def tactile_rows(repeat: int, n: int) -> None:
         return np.concatenate([s, f], axis=1)
 
     x = bf.windows(n)
+    assert np.array_equal(ours(x[:300]), ours(x[:300]))
     assert np.allclose(ours(x[:300]), whole_batch(x[:300]), rtol=1e-12, atol=0)
-    for batch in (100, 1000, n):
+    for batch in TACTILE_BATCHES:
         before = load()
 
         def timed(func: Callable[[Any], Any], b: int = batch) -> float:
@@ -363,6 +365,37 @@ def quadtree_rows(repeat: int, n: int) -> None:
             f"<= {goal} ms", ms <= goal, before)  # fmt: skip
 
 
+def open3d_patch_steps() -> tuple[Callable[..., Any], Callable[..., Any]]:
+    """The previous cloud-patch steps: Open3D's own ICP (KD-tree correspondences) and
+    ``estimate_normals`` of every point of the crop + margin (tests/features/test_cloud.py
+    holds the same reference)."""
+    from terrainctl.features import cloud
+    from terrainctl.features._open3d import open3d
+
+    o3d = open3d()
+    reg = o3d.pipelines.registration
+
+    def icp(aligned: Any, max_dist: float, half_extent: float) -> Any:
+        source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(aligned))
+        criteria = reg.ICPConvergenceCriteria(relative_fitness=cloud.ICP_TOL,
+                                              relative_rmse=cloud.ICP_TOL,
+                                              max_iteration=cloud.ICP_MAX_ITER)  # fmt: skip
+        with cloud._one_thread():
+            result = reg.registration_icp(source, cloud._ground_grid(half_extent), max_dist,
+                                          np.eye(4), reg.TransformationEstimationPointToPlane(),
+                                          criteria)  # fmt: skip
+        t = np.asarray(result.transformation)
+        return aligned @ t[:3, :3].T + t[:3, 3]
+
+    def normals(local: Any, query: Any, radius: float) -> Any:
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(local))
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(radius))
+        pc.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
+        return np.asarray(pc.normals)[query]
+
+    return icp, normals
+
+
 def cloud_rows(repeat: int, n: int) -> None:
     from terrainctl.core.terrains import TERRAINS
     from terrainctl.features import cloud
@@ -371,32 +404,43 @@ def cloud_rows(repeat: int, n: int) -> None:
     clouds = [vision_spot(TERRAINS[k % len(TERRAINS)], session=0, spot=k, light="daylight",
                           seed=0)[0] for k in range(n)]  # fmt: skip
     before = load()
+    fast = (cloud._icp_to_ground, cloud._fine_normals)
+    previous = open3d_patch_steps()
     normals_time = [0.0]
-    original = cloud._fine_normals
 
-    def timed_normals(points: Any, radius: float) -> Any:
+    def timed_normals(points: Any, query: Any, radius: float) -> Any:
         start = time.perf_counter()
-        out = original(points, radius)
+        out = fast[1](points, query, radius)
         normals_time[0] += time.perf_counter() - start
         return out
 
     total = [0.0]
 
-    def ours() -> float:
-        start = time.perf_counter()
-        for c in clouds:
-            cloud.cloud_patch(c)
-        total[0] += time.perf_counter() - start
-        return (time.perf_counter() - start) / n
+    def run(steps: tuple[Callable[..., Any], Callable[..., Any]]) -> tuple[float, Any]:
+        cloud._icp_to_ground, cloud._fine_normals = steps  # type: ignore[assignment]
+        try:
+            start = time.perf_counter()
+            feats = [cloud.cloud_patch(c) for c in clouds]
+            return time.perf_counter() - start, feats
+        finally:
+            cloud._icp_to_ground, cloud._fine_normals = fast  # type: ignore[assignment]
 
-    cloud._fine_normals = timed_normals  # type: ignore[assignment]
-    try:
-        times = interleave({"ours": ours}, repeat)
-    finally:
-        cloud._fine_normals = original  # type: ignore[assignment]
+    def ours() -> float:
+        seconds = run((fast[0], timed_normals))[0]
+        total[0] += seconds
+        return seconds / n
+
+    _, got = run(fast)
+    _, want = run(previous)
+    worst = max(float(np.abs(a - b).max()) for a, b in zip(got, want, strict=True))
+    assert worst <= 1e-9, f"cloud-patch differs from the Open3D path by {worst:.3g}"
+    times = interleave({"open3d": lambda: run(previous)[0] / n, "ours": ours}, repeat)
     share = normals_time[0] / total[0]
-    row(f"cloud-patch, {n} walas12 Kinect clouds", spread(times["ours"], 1e3) + " ms/patch",
-        f"- (Open3D fine normals: {100 * share:.0f} % of it)", None, "<= 10 ms",
+    ratio = statistics.median(times["open3d"]) / statistics.median(times["ours"])
+    row(f"cloud-patch, {n} walas12 Kinect clouds", spread(times["ours"], 1e3) + " ms/patch "
+        f"(fine normals {100 * share:.0f} % of it; features within {worst:.1g} of the previous)",
+        "previous: Open3D ICP + estimate_normals of crop + margin "
+        + spread(times["open3d"], 1e3) + " ms/patch", ratio, "<= 10 ms",
         statistics.median(times["ours"]) * 1e3 <= 10, before)  # fmt: skip
 
 

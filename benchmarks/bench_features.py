@@ -27,7 +27,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.features.depth import confidence_filter, confidence_filter_frames, quadtree_features
+from terrainctl.features.depth import (
+    confidence_filter,
+    confidence_filter_frames,
+    filtered_quadtree,
+)
 from terrainctl.features.signal import signal_features
 
 PAPER_MS = {3: 2.0, 5: 8.3}
@@ -47,8 +51,7 @@ def quadtree_terrainctl(depth: NDArray[np.float32], conf: NDArray[np.float32], l
     """As the depth-quadtree extractor runs: stacks of 32 frames, filter then quadtree."""
     parts = []
     for k in range(0, len(depth), 32):
-        filtered = confidence_filter_frames(depth[k : k + 32], conf[k : k + 32])[0]
-        parts.append(quadtree_features(filtered, level=level))
+        parts.append(filtered_quadtree(depth[k : k + 32], conf[k : k + 32], level=level)[0])
     return np.concatenate(parts)
 
 

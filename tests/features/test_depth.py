@@ -8,6 +8,7 @@ import pytest
 from terrainctl.features.depth import (
     confidence_filter,
     confidence_filter_frames,
+    filtered_quadtree,
     quadtree_features,
     quadtree_names,
     region_count,
@@ -106,3 +107,38 @@ def test_chunked_cells_and_reused_filter_buffers_keep_the_bits(n_frames: int) ->
         got = depth._cells(filtered, g)
         want = _one_shot_cells(filtered, g)
         assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+
+
+@pytest.mark.parametrize(("shape", "level"), [((240, 320), 3), ((240, 320), 5), ((239, 317), 4)])
+def test_filtered_quadtree_is_filter_then_quadtree(shape: tuple[int, int], level: int) -> None:
+    import cv2
+
+    rng = np.random.default_rng(level)
+    d = rng.uniform(0.3, 3.0, (7, *shape)).astype(np.float32)
+    c = rng.uniform(0.0, 1000.0, d.shape).astype(np.float32)
+    d[0, 5, 5], d[1, 0, 0], d[1, 9, 9] = np.nan, np.inf, -np.inf  # masked as confidence 0
+    c[2, 100:110, 100:110] = 0.0  # pixels set to 0 and counted
+    c[3, 40:50, 40:50] = 0.0
+    d[3, 45, 45] = np.nan  # a NaN inside a zero-confidence patch
+    c[4] = 0.0  # a frame without any confidence
+    c[5, 60, 60] = -5.0  # a negative confidence beside a NaN depth
+    d[5, 60, 61] = np.nan
+    before = cv2.getNumThreads()
+    feats, empty = filtered_quadtree(d, c, level=level)
+    assert cv2.getNumThreads() == before
+    filtered, want_empty = confidence_filter_frames(d, c)
+    assert np.array_equal(feats, quadtree_features(filtered, level=level))
+    assert np.array_equal(empty, want_empty) and empty[4] == d[4].size and empty[2] > 0
+    assert np.isfinite(feats).all()
+    # and the regions' own statistics, straight from the filtered frames
+    h, w = shape
+    for k in (0, 3, 5):
+        want = []
+        for lv in range(1, level + 1):
+            g = 2 ** (lv - 1)
+            for r in range(g):
+                for q in range(g):
+                    reg = filtered[k, r * h // g : (r + 1) * h // g, q * w // g : (q + 1) * w // g]
+                    reg = reg.astype(np.float64)
+                    want += [reg.min(), reg.max(), reg.mean(), reg.std()]
+        np.testing.assert_allclose(feats[k], want, rtol=1e-6, atol=1e-9)

@@ -144,15 +144,15 @@ def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBl
         same = [i for i, f in enumerate(frames.data) if f.shape == shape and valid[i]]
         for start in range(0, len(same), FRAME_CHUNK):  # bounded memory, cache-sized stacks
             idx = same[start : start + FRAME_CHUNK]
-            stack = np.stack([frames.data[i] for i in idx]).astype(np.float32)
+            stack = np.stack([frames.data[i] for i in idx]).astype(np.float32, copy=False)
             if params["filter"]:
                 conf = np.stack([np.asarray(confidence[i]) for i in idx])
-                stack, empty = depth_features.confidence_filter_frames(stack, conf)
+                values[idx], empty = depth_features.filtered_quadtree(stack, conf, level=level)
                 if total := int(empty.sum()):
                     dropped["pixels_without_confidence"] += total
             else:
                 stack = np.nan_to_num(stack, nan=0.0)
-            values[idx] = depth_features.quadtree_features(stack, level=level)
+                values[idx] = depth_features.quadtree_features(stack, level=level)
     segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
     return keep("frame", names, segments, values, valid, dropped)
 
