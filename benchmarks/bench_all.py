@@ -303,10 +303,10 @@ def startup_rows(repeat: int) -> None:
 
 
 def tactile_rows(repeat: int, n: int) -> None:
-    from terrainctl.features.tactile import tactile_fft, tactile_stats
+    from terrainctl.features.tactile import tactile_stats_fft
 
-    def ours(x: NDArray[np.float64]) -> Any:
-        return np.concatenate([tactile_stats(x)[0], tactile_fft(x)], axis=1)
+    def ours(x: NDArray[np.float64]) -> Any:  # as the tactile-stats+fft extractor calls it
+        return np.concatenate(tactile_stats_fft(x), axis=1)
 
     def whole_batch(x: NDArray[np.float64]) -> Any:  # the previous implementation
         d = x - x.mean(axis=2, keepdims=True)

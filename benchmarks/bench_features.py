@@ -81,9 +81,9 @@ def windows(n: int, seed: int = 1) -> NDArray[np.float64]:
 
 
 def tactile_terrainctl(x: NDArray[np.float64]) -> Any:
-    from terrainctl.features.tactile import tactile_fft, tactile_stats
+    from terrainctl.features.tactile import tactile_stats_fft
 
-    return np.concatenate([tactile_stats(x)[0], tactile_fft(x)], axis=1)
+    return np.concatenate(tactile_stats_fft(x), axis=1)
 
 
 def tactile_tsfresh(x: NDArray[np.float64]) -> Any:

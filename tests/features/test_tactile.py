@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from terrainctl.features.tactile import fft_names, stats_names, tactile_fft, tactile_stats
+from terrainctl.features.tactile import (
+    fft_names,
+    stats_names,
+    tactile_fft,
+    tactile_stats,
+    tactile_stats_fft,
+)
 
 
 def test_moments_match_scipy_population_definitions() -> None:
@@ -101,5 +107,7 @@ def test_cache_sized_blocks_give_the_whole_batch_bits(n_windows: int) -> None:
     if n_windows > 12:
         assert np.array_equal(feats[11, :4], np.zeros(4)) and feats[11, 4] > 0
     assert np.array_equal(tactile_fft(x), fft_ref)
+    both = tactile_stats_fft(x)  # one pass, the same bits
+    assert np.array_equal(both[0], stats_ref) and np.array_equal(both[1], fft_ref)
     x32 = x.astype(np.float32)  # converted block by block, same as converting first
     assert np.array_equal(tactile_stats(x32)[0], _whole_batch_reference(x32.astype(np.float64))[0])

@@ -106,16 +106,21 @@ def run_tactile(data: RecordingData, params: dict[str, Any], *, which: str) -> F
     if sig is None or not len(sig.t_ns):
         return FeatureBlock.empty("step", names)
     kind, segments, windows, valid, dropped, _ = _windows(data, params)
-    parts = []
-    if "stats" in which:
-        parts.append(tactile.tactile_stats(windows)[0])
-    if "fft" in which:
-        if windows.shape[2] < 2 * params["fft_bins"] + 1:
-            dropped["window_too_short_for_fft"] += int(valid.sum())
-            valid[:] = False
-            parts.append(np.zeros((len(windows), len(channels) * params["fft_bins"])))
-        else:
-            parts.append(tactile.tactile_fft(windows, bins=params["fft_bins"]))
+    parts: list[NDArray[np.float64]] = []
+    bins = params["fft_bins"]
+    fft_fits = windows.shape[2] >= 2 * bins + 1
+    if "stats" in which and "fft" in which and fft_fits:
+        parts += tactile.tactile_stats_fft(windows, bins=bins)  # one pass over the windows
+    else:
+        if "stats" in which:
+            parts.append(tactile.tactile_stats(windows)[0])
+        if "fft" in which:
+            if not fft_fits:
+                dropped["window_too_short_for_fft"] += int(valid.sum())
+                valid[:] = False
+                parts.append(np.zeros((len(windows), len(channels) * bins)))
+            else:
+                parts.append(tactile.tactile_fft(windows, bins=bins))
     if not len(segments):
         dropped["no_whole_window"] += 1
     return keep(kind, names, segments, np.concatenate(parts, axis=1), valid, dropped)

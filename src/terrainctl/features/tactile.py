@@ -61,22 +61,49 @@ def tactile_stats(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     ``valid`` is all True (a constant channel has skewness and kurtosis 0), kept for callers.
     """
     x = check_windows(windows, 2)
+    out = _features(x, stats=True, bins=0)[0]
+    return out, np.ones(len(x), dtype=bool)
+
+
+def tactile_stats_fft(
+    windows: NDArray[np.float64], *, bins: int = 24
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(:func:`tactile_stats` features, :func:`tactile_fft`) in one pass over the windows:
+    each block is read from memory once, for the same values as the two calls."""
+    x = check_windows(windows, 2 * bins + 1)
+    return _features(x, stats=True, bins=bins)
+
+
+def _features(
+    x: NDArray[np.floating], *, stats: bool, bins: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Stats (W, 4·C) if ``stats`` (else (W, 0)) and FFT bins 1..``bins`` (W, bins·C) of
+    checked windows (W, C, N), block by block."""
     w, c, n = x.shape
-    moments = np.empty((4, w, c), dtype=np.float64)  # m2, m3, m4, m5
-    mean = np.empty((w, c), dtype=np.float64)
-    # three scratch blocks for all blocks of the call: fresh ones cost page faults each time
-    d, t, u = (np.empty((min(_step(x), w), c, n)) for _ in range(3))
+    rows_per_block = min(_step(x), w)
+    moments = np.empty((4, w, c) if stats else (4, 0, c))  # m2, m3, m4, m5
+    mean = np.empty((w if stats else 0, c))
+    fft = np.empty((w, c, bins))
+    # scratch for all blocks of the call: fresh arrays per block cost page faults each time
+    d, t, u = (np.empty((rows_per_block if stats else 0, c, n)) for _ in range(3))
+    spectrum = np.empty((rows_per_block if bins else 0, c, n // 2 + 1), dtype=np.complex128)
     for rows, block in _blocks(x):
         b = len(block)
-        _central_moments(block, mean[rows], moments[:, rows], d[:b], t[:b], u[:b])
+        if stats:
+            _central_moments(block, mean[rows], moments[:, rows], d[:b], t[:b], u[:b])
+        if bins:
+            np.fft.rfft(block, axis=2, out=spectrum[:b])
+            np.abs(spectrum[:b, :, 1 : bins + 1], out=fft[rows])
+    fft_out = fft.reshape(w, bins * c)
+    if not stats:
+        return np.empty((w, 0)), fft_out
     m2, m3, m4, m5 = moments
     flat = _flat(x, mean, m2)
     safe = np.where(flat, 1.0, m2)
     skew = np.where(flat, 0.0, m3 / safe**1.5)
     kurt = np.where(flat, 0.0, m4 / (safe * safe) - 3.0)
     m2, m5 = np.where(flat, 0.0, m2), np.where(flat, 0.0, m5)
-    out = np.stack([m2, skew, kurt, m5], axis=2).reshape(w, 4 * c)
-    return out, np.ones(w, dtype=bool)
+    return np.stack([m2, skew, kurt, m5], axis=2).reshape(w, 4 * c), fft_out
 
 
 def _central_moments(
@@ -118,14 +145,7 @@ def _flat(
 def tactile_fft(windows: NDArray[np.float64], *, bins: int = 24) -> NDArray[np.float64]:
     """Per channel ``|FFT|`` bins 1..``bins`` → (W, bins·C), channel by channel."""
     x = check_windows(windows, 2 * bins + 1)
-    w, c, n = x.shape
-    out = np.empty((w, c, bins), dtype=np.float64)
-    spectrum = np.empty((min(_step(x), w), c, n // 2 + 1), dtype=np.complex128)
-    for rows, block in _blocks(x):
-        s = spectrum[: len(block)]
-        np.fft.rfft(block, axis=2, out=s)
-        np.abs(s[:, :, 1 : bins + 1], out=out[rows])
-    return out.reshape(w, bins * c)
+    return _features(x, stats=False, bins=bins)[1]
 
 
 def stats_names(channels: list[str]) -> list[str]:
