@@ -48,9 +48,9 @@ forward, metres; the camera sits at the origin):
    neighbours in the crop plus a ``fine_radius`` margin (normals of the crop alone are biased
    at its border: on walas12 clouds the normal spreads came out 5-17 % larger). Only the
    cropped points' normals are computed, from one SciPy KD-tree pair query over crop + margin
-   (:func:`_fine_normals`; same neighbours, same covariance, features within 1e-12 of
-   Open3D's on walas12 clouds). A point with fewer than 3 neighbours gets Open3D's fallback
-   normal (0, 0, 1).
+   (:func:`_fine_normals`; same neighbours, same covariance, features within 3e-15 m / 1e-13
+   relative of Open3D's own ``estimate_normals`` on walas12 clouds). A point with fewer than 3
+   neighbours gets Open3D's fallback normal (0, 0, 1).
 9. **Features**: population standard deviations (ddof = 0) of X, Y, Z (m) and of the
    normal components (unitless) over the cropped points, in :data:`CLOUD_NAMES` order.
 
@@ -218,6 +218,8 @@ def _fine_normals(local: F64, query: NDArray[np.bool_], radius: float) -> F64:
     eigenvector of its smallest eigenvalue, flipped to ``nz >= 0``; fewer than 3 neighbours
     (or a zero covariance) give (0, 0, 1). All neighbour pairs come from one SciPy KD-tree
     query (Open3D searches point by point and has no call for a subset of query points).
+    The one difference: a neighbour at exactly ``radius`` counts here (SciPy's ``<=``), not
+    in Open3D (``<``); distances are real measurements, so no cloud has met it.
     """
     from scipy.sparse import coo_array
     from scipy.spatial import cKDTree
@@ -250,8 +252,9 @@ def _smallest_eigenvectors(cov: F64) -> F64:
 
     Closed form (eigenvalues from the characteristic cubic, the eigenvector as the longest
     cross product of two rows of ``cov - λ I``), ~10x faster than batched ``eigh`` on 3 × 3
-    matrices; rows where that is ill-conditioned (the two smallest eigenvalues within ~1e-6
-    of the largest) go to ``numpy.linalg.eigh``. A zero matrix gives (0, 0, 1), a diagonal
+    matrices; rows where that is ill-conditioned (the product of the other two eigenvalues'
+    gaps to the smallest below ~1e-6 of the largest eigenvalue squared: a line, not a
+    surface) go to ``numpy.linalg.eigh``. A zero matrix gives (0, 0, 1), a diagonal
     one the axis of its smallest entry (the last of equal ones), as Open3D.
     """
     scale = np.abs(cov).reshape(len(cov), 9).max(axis=1)
