@@ -106,16 +106,21 @@ def run_tactile(data: RecordingData, params: dict[str, Any], *, which: str) -> F
     if sig is None or not len(sig.t_ns):
         return FeatureBlock.empty("step", names)
     kind, segments, windows, valid, dropped, _ = _windows(data, params)
-    parts = []
-    if "stats" in which:
-        parts.append(tactile.tactile_stats(windows)[0])
-    if "fft" in which:
-        if windows.shape[2] < 2 * params["fft_bins"] + 1:
-            dropped["window_too_short_for_fft"] += int(valid.sum())
-            valid[:] = False
-            parts.append(np.zeros((len(windows), len(channels) * params["fft_bins"])))
-        else:
-            parts.append(tactile.tactile_fft(windows, bins=params["fft_bins"]))
+    parts: list[NDArray[np.float64]] = []
+    bins = params["fft_bins"]
+    fft_fits = windows.shape[2] >= 2 * bins + 1
+    if "stats" in which and "fft" in which and fft_fits:
+        parts += tactile.tactile_stats_fft(windows, bins=bins)  # one pass over the windows
+    else:
+        if "stats" in which:
+            parts.append(tactile.tactile_stats(windows)[0])
+        if "fft" in which:
+            if not fft_fits:
+                dropped["window_too_short_for_fft"] += int(valid.sum())
+                valid[:] = False
+                parts.append(np.zeros((len(windows), len(channels) * bins)))
+            else:
+                parts.append(tactile.tactile_fft(windows, bins=bins))
     if not len(segments):
         dropped["no_whole_window"] += 1
     return keep(kind, names, segments, np.concatenate(parts, axis=1), valid, dropped)
@@ -144,15 +149,15 @@ def run_depth_quadtree(data: RecordingData, params: dict[str, Any]) -> FeatureBl
         same = [i for i, f in enumerate(frames.data) if f.shape == shape and valid[i]]
         for start in range(0, len(same), FRAME_CHUNK):  # bounded memory, cache-sized stacks
             idx = same[start : start + FRAME_CHUNK]
-            stack = np.stack([frames.data[i] for i in idx]).astype(np.float32)
+            stack = np.stack([frames.data[i] for i in idx]).astype(np.float32, copy=False)
             if params["filter"]:
                 conf = np.stack([np.asarray(confidence[i]) for i in idx])
-                stack, empty = depth_features.confidence_filter_frames(stack, conf)
+                values[idx], empty = depth_features.filtered_quadtree(stack, conf, level=level)
                 if total := int(empty.sum()):
                     dropped["pixels_without_confidence"] += total
             else:
                 stack = np.nan_to_num(stack, nan=0.0)
-            values[idx] = depth_features.quadtree_features(stack, level=level)
+                values[idx] = depth_features.quadtree_features(stack, level=level)
     segments = np.stack([frames.t_ns, frames.t_ns + 1], axis=1)
     return keep("frame", names, segments, values, valid, dropped)
 
