@@ -32,9 +32,9 @@ echo
 echo "== seed 001 Table IV: 5 terrains vs 10 terrain x gait classes, rated per terrain (fft_seg)"
 for model in qda hmm-meta; do
   $T train "$B/fft_seg/bounce.parquet" -o "$B/fft_seg/$model-5.skops" --model "$model" --cv "$CV" \
-    --repeat "$REPEATS" --cycles 3 >/dev/null
+    --repeat "$REPEATS" --repeat-cycles 3 >/dev/null
   $T train "$B/fft_seg/bounce.parquet" -o "$B/fft_seg/$model-10.skops" --model "$model" --cv "$CV" \
-    --repeat "$REPEATS" --cycles 3 --label-with gait --captures "$B/captures" >/dev/null
+    --repeat "$REPEATS" --repeat-cycles 3 --label-with gait --captures "$B/captures" >/dev/null
 done
 $PY demo/tables.py bounce-iv "$B/fft_seg"
 echo

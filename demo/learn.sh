@@ -19,7 +19,7 @@ for f in tactile-stats tactile-fft tactile-stats+fft cloud-patch vision-hsv; do
   $T train "$W/features/$f.parquet" -o "$W/models/$f.skops" --model svm-rbf --search full --cv split \
     --jobs 2 >/dev/null
   $T evaluate "$W/models/$f.skops" "$W/features/$f.parquet" --split test --json \
-    --probs-out "$W/probs/$f.parquet" --plot "$W/plots/confusion-$f.png" > "$W/reports/$f.json"
+    -o "$W/probs/$f.parquet" --plot "$W/plots/confusion-$f.png" > "$W/reports/$f.json"
 done
 echo
 $PY demo/tables.py table1 "$W/reports"

@@ -90,5 +90,5 @@ def test_one_group_is_an_error() -> None:
 
 def test_unknown_method_is_an_error() -> None:
     probs, y, groups = _overconfident()
-    with pytest.raises(ConfigError, match="unknown calibration method 'beta'"):
+    with pytest.raises(ConfigError, match="^calibration method 'beta': unknown"):
         calibrate_cross_fitted(probs, y, groups, method="beta")

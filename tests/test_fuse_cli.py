@@ -95,9 +95,9 @@ def test_rule_all_scores_match_hand_computation(abc: list[Path]) -> None:
     assert result.names == ["a", "b"] and result.classes == XYZ
     assert result.n_samples == 6 and result.unpaired == {"a": 0, "b": 0}
     assert list(result.rules) == ["min", "max", "median", "product", "sum", "mean"]
-    assert result.rules["min"]["accuracy"] == pytest.approx(5 / 6)
-    assert result.rules["max"]["accuracy"] == pytest.approx(3 / 6)
-    assert result.rules["product"]["accuracy"] == pytest.approx(4 / 6)
+    assert result.rules["min"].accuracy == pytest.approx(5 / 6)
+    assert result.rules["max"].accuracy == pytest.approx(3 / 6)
+    assert result.rules["product"].accuracy == pytest.approx(4 / 6)
     assert result.pairing == "key" and result.flags == []
 
 
@@ -124,30 +124,38 @@ def test_written_table_sums_to_one_and_evaluates(abc: list[Path], tmp_path: Path
     assert table.provenance["pairing"] == "key"
     assert list(table.keys["sample_id"]) == ["s1", "s2", "s3", "s4", "s5", "s6"]
     report = evaluate([out]).report
-    assert report["accuracy"] == pytest.approx(5 / 6)
-    assert report["pairing"] == "key" and report["source"] == "a+b"
+    assert report.scores.accuracy == pytest.approx(5 / 6)
+    assert report.pairing == "key" and report.source == "a+b"
     code, stdout, _ = invoke("evaluate", out, "--json")
     assert code == 0 and json.loads(stdout)["accuracy"] == pytest.approx(5 / 6)
 
 
 def test_subsets_of_three_tables(abc: list[Path]) -> None:
     result = fuse(abc, rule="all", subsets=True)
-    assert [tuple(s["modalities"]) for s in result.subsets] == [
+    assert [tuple(s.modalities) for s in result.subsets] == [
         ("a",), ("b",), ("c",), ("a", "b"), ("a", "c"), ("b", "c"), ("a", "b", "c"),
     ]  # fmt: skip
-    singles = {s["modalities"][0]: s for s in result.subsets[:3]}
-    assert all(s["best"] == "single" and list(s["rules"]) == ["single"] for s in singles.values())
-    assert singles["a"]["rules"]["single"]["accuracy"] == pytest.approx(4 / 6)
-    assert singles["b"]["rules"]["single"]["accuracy"] == pytest.approx(1 / 6)
-    assert singles["c"]["rules"]["single"]["accuracy"] == pytest.approx(5 / 6)
+    singles = {s.modalities[0]: s for s in result.subsets[:3]}
+    assert all(s.best == "single" and list(s.rules) == ["single"] for s in singles.values())
+    assert singles["a"].rules["single"].accuracy == pytest.approx(4 / 6)
+    assert singles["b"].rules["single"].accuracy == pytest.approx(1 / 6)
+    assert singles["c"].rules["single"].accuracy == pytest.approx(5 / 6)
     ab = result.subsets[3]
-    assert ab["rules"]["min"]["accuracy"] == pytest.approx(5 / 6)
-    assert ab["rules"]["max"]["accuracy"] == pytest.approx(3 / 6)
-    assert ab["rules"]["product"]["accuracy"] == pytest.approx(4 / 6)
-    assert ab["best"] == "min"
-    assert result.subsets[6]["rules"] == result.rules  # all three = the main scores
-    code, stdout, _ = invoke("fuse", *abc, "--subsets", "--json")
-    assert code == 0 and len(json.loads(stdout)["subsets"]) == 7
+    assert ab.rules["min"].accuracy == pytest.approx(5 / 6)
+    assert ab.rules["max"].accuracy == pytest.approx(3 / 6)
+    assert ab.rules["product"].accuracy == pytest.approx(4 / 6)
+    assert ab.best == "min"
+    assert result.subsets[6].rules == result.rules  # all three = the main scores
+    code, stdout, _ = invoke("fuse", *abc, "--rule", "all", "--subsets", "--json")
+    assert code == 0
+    doc = json.loads(stdout)
+    assert doc == result.to_json()  # --json is the result's document
+    assert doc["subsets"][3] == {
+        "modalities": ["a", "b"],
+        "rules": {r: {k: getattr(v, k) for k in ("accuracy", "macro_precision", "macro_recall")}
+                  for r, v in ab.rules.items()},
+        "best": "min",
+    }  # fmt: skip
 
 
 def test_stages_accumulate(abc: list[Path]) -> None:
@@ -187,7 +195,7 @@ def test_align_nearest_pairs_within_a_recording(tmp_path: Path) -> None:
     # product: a1.b1 [.48, .08] -> [6/7, 1/7]; a2.b2 [.06, .56] -> [3/31, 28/31];
     # a4.b4 [.05, .45] -> [.1, .9]
     np.testing.assert_allclose(table.P, [[6 / 7, 1 / 7], [3 / 31, 28 / 31], [0.1, 0.9]])
-    assert result.rules["product"]["accuracy"] == 1.0
+    assert result.rules["product"].accuracy == 1.0
     assert table.provenance["pairing"] == "nearest"
     code, _, message = invoke("fuse", a, b, "--align", "nearest", "--tolerance", "0.01")
     assert code == 2 and "--tolerance 0.01 s" in message
@@ -220,7 +228,7 @@ def test_align_by_label_is_flagged(tmp_path: Path) -> None:
     # a1.b2 [.63, .03] -> [21/22, 1/22]; a2.b3 [.24, .24] -> [.5, .5]; a3.b1 [.06, .56]
     np.testing.assert_allclose(table.P, [[21 / 22, 1 / 22], [0.5, 0.5], [3 / 31, 28 / 31]])
     report = evaluate([out]).report
-    assert report["pairing"] == "by-label" and report["accuracy"] == 1.0  # a tie goes to x
+    assert report.pairing == "by-label" and report.scores.accuracy == 1.0  # a tie goes to x
 
 
 def test_different_class_sets_exit_2(abc: list[Path], tmp_path: Path) -> None:
@@ -271,7 +279,7 @@ def test_calibrate_reports_ece_per_modality(tmp_path: Path) -> None:
     index = np.array([XYZ.index(v) for v in table.keys["label"]])
     assert expected_calibration_error(table.P, index) == pytest.approx(0.35)
     code, _, message = invoke("fuse", *paths, "--calibrate", "beta")
-    assert code == 2 and "beta" in message
+    assert code == 2 and message == "--calibrate 'beta': unknown (use sigmoid or isotonic)"
 
 
 def test_one_table_and_unknown_rule_exit_2(abc: list[Path]) -> None:

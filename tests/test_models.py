@@ -9,7 +9,7 @@ import pytest
 
 from terrainctl.core.model_selection import cv_splits, fit_model
 from terrainctl.core.models import MODELS, build_pipeline, resolve_grid
-from terrainctl.errors import ConfigError
+from terrainctl.errors import ConfigError, InvalidValueError
 
 from .learn_tables import CLASSES, FEATURES, make_samples
 
@@ -48,15 +48,21 @@ def test_grouped_folds_refuse_a_class_with_one_group() -> None:
     s = make_samples()
     groups = s.groups.copy()
     groups[s.labels == "sand"] = "one-run"  # every sand sample in one group
-    with pytest.raises(ConfigError, match=r"'sand' has 1") as info:
+    with pytest.raises(InvalidValueError, match=r"'sand' has 1$") as info:
         cv_splits("grouped", s.labels.astype(str), groups, folds=3, seed=0)
-    assert "--cv stratified" in str(info.value)
+    # the core's words name no option: the CLI adds the flag and the fix (test_train_models)
+    assert "--" not in str(info.value) and info.value.name == "groups"
 
 
 def test_unknown_protocol_is_a_config_error() -> None:
     s = make_samples()
-    with pytest.raises(ConfigError, match="--cv 'loo'"):
+    with pytest.raises(ConfigError, match="^cross-validation protocol 'loo': unknown") as info:
         cv_splits("loo", s.labels.astype(str), s.groups, folds=3, seed=0)
+    assert str(info.value) == (
+        "cross-validation protocol 'loo': unknown (use grouped or stratified)"
+    )
+    flagged = info.value.for_option("--cv")  # type: ignore[attr-defined]
+    assert str(flagged) == "--cv 'loo': unknown (use grouped or stratified)"
 
 
 def test_resolve_grid_short_and_full_names() -> None:
@@ -67,12 +73,12 @@ def test_resolve_grid_short_and_full_names() -> None:
 
 def test_resolve_grid_rejects_unknown_and_ambiguous_names() -> None:
     pipeline = build_pipeline(MODELS["svm-rbf"], scaler="minmax", seed=0)
-    with pytest.raises(ConfigError, match=r"--grid bogus: not a parameter") as info:
+    with pytest.raises(ConfigError, match=r"^grid parameter bogus: not a parameter") as info:
         resolve_grid(pipeline, {"bogus": [1]})
     assert "C, " in str(info.value) and "gamma" in str(info.value)
     # Nystroem (map) and LinearSVC (clf) both have random_state: ambiguous, refused
     approx = build_pipeline(MODELS["svm-rbf-approx"], scaler="minmax", seed=0)
-    with pytest.raises(ConfigError, match="--grid random_state"):
+    with pytest.raises(ConfigError, match="^grid parameter random_state:"):
         resolve_grid(approx, {"random_state": [0]})
 
 
@@ -155,7 +161,7 @@ def test_every_model_fits_and_gives_probabilities(name: str) -> None:
 
 
 def test_unknown_scaler_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="--scaler 'robust'"):
+    with pytest.raises(ConfigError, match="^scaler 'robust': unknown"):
         build_pipeline(MODELS["lda"], scaler="robust", seed=0)
 
 
@@ -167,7 +173,7 @@ def test_a_model_that_cannot_fit_anywhere_names_the_reason() -> None:
     groups = np.array([f"{c}{i % 2}" for c, i in zip(y, range(12), strict=True)])
     # the svd solver cannot regularise a class with fewer samples than features
     grid = {"solver": ["svd"], "shrinkage": [None]}
-    with pytest.raises(ConfigError, match=r"--model qda cannot be fit .*not full rank"):
+    with pytest.raises(ConfigError, match=r"^model qda: cannot be fit .*not full rank"):
         fit_model(MODELS["qda"], x, y, groups, protocol="stratified", folds=2, grid=grid)
 
 

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from terrainctl.core.fusion import consecutive_windows
-from terrainctl.errors import ConfigError
+from terrainctl.errors import InvalidValueError
 from terrainctl.io.probs import ProbTable
 from terrainctl.stages.evaluate import collapse_classes, multi_cycle
 
@@ -25,8 +25,13 @@ def test_consecutive_windows_stay_inside_a_recording_in_time_order() -> None:
     # r1 by time: rows 1 (10), 3 (20), 0 (30) → one window, one left;
     # r2 by time: rows 4 (1), 6 (2), 5 (3), 2 (5) → two windows
     assert windows.tolist() == [[1, 3], [4, 6], [5, 2]] and left == 1
-    with pytest.raises(ConfigError, match="--cycles 0"):
+    # the core says what is wrong with the value; the CLI names its option
+    with pytest.raises(InvalidValueError, match="^window size 0: must be at least 1$") as info:
         consecutive_windows(recordings, times, 0)
+    assert info.value.name == "window" and info.value.value == 0
+    assert (
+        str(info.value.for_option("--decision-cycles")) == "--decision-cycles 0: must be at least 1"
+    )
 
 
 def test_three_cycles_multiply_their_probabilities() -> None:
@@ -112,11 +117,47 @@ def test_train_repeat_and_label_with(tmp_path: Path) -> None:
     assert code == 0, message
     assert json.loads(stdout)["classes"] == ["grass", "gravel", "sand"]
     code, stdout, message = invoke(
-        "evaluate", model, table, "--split", "all", "--collapse", "--cycles", "3", "--json"
-    )
+        "evaluate", model, table, "--split", "all", "--collapse", "--decision-cycles", "3",
+        "--json",
+    )  # fmt: skip
     report = json.loads(stdout)
     # 12 runs × 6 samples in windows of 3 → 24 decisions
     assert code == 0 and report["n_samples"] == 24 and report["cycles"] == 3
+    assert "deprecated" not in message
+    # the old name: the same report, and a one-line notice on stderr
+    code, old, message = invoke(
+        "evaluate", model, table, "--split", "all", "--collapse", "--cycles", "3", "--json"
+    )
+    assert code == 0 and old == stdout
+    assert message.strip() == (
+        "warning: --cycles is deprecated and will be removed; use --decision-cycles"
+    )
+    code, _, message = invoke("evaluate", model, table, "--decision-cycles", "0")
+    assert (
+        code == 2 and message == "--decision-cycles 0: give 1 or more (1: one decision per sample)"
+    )
+    code, _, message = invoke("evaluate", model, table, "--split", "all", "--decision-cycles", "7")
+    assert code == 2
+    assert message == "--decision-cycles 7: no recording has 7 consecutive samples in this split"
+
+
+def test_train_repeat_cycles_and_its_old_name(tmp_path: Path) -> None:
+    table, _ = _with_captures(tmp_path)
+    args = ("train", table, "-o", tmp_path / "m.skops", "--model", "lda", "--cv", "stratified",
+            "--repeat", "3", "--json")  # fmt: skip
+    code, stdout, message = invoke(*args, "--repeat-cycles", "3")
+    assert code == 0 and "deprecated" not in message
+    new = json.loads(stdout)
+    assert new["repeats"]["cycles"] == 3 and new["repeats"]["total_cycles"] is not None
+    code, stdout, message = invoke(*args, "--cycles", "3")
+    assert code == 0
+    assert message.strip() == (
+        "warning: --cycles is deprecated and will be removed; use --repeat-cycles"
+    )
+    old = json.loads(stdout)
+    new.pop("fit_time_s"), old.pop("fit_time_s")
+    assert old == new
+    assert "--cycles" not in invoke("train", "--help")[1]
 
 
 def test_three_cycle_decisions_beat_one_cycle_on_bounce5(tmp_path: Path) -> None:
@@ -167,7 +208,7 @@ def test_three_cycle_decisions_beat_one_cycle_on_bounce5(tmp_path: Path) -> None
         "qda",
         "--repeat",
         "10",
-        "--cycles",
+        "--repeat-cycles",
         "3",
         "--json",
     )

@@ -42,7 +42,7 @@ class Trained:
     pipeline: Any
 
 
-def _train(features: Path, output: Path, **kwargs: Any) -> tuple[train.TrainSummary, Any]:
+def _train(features: Path, output: Path, **kwargs: Any) -> tuple[train.TrainResult, Any]:
     """train.train, also returning the fitted pipeline it handed to save_model."""
     saved: list[Any] = []
 
@@ -52,9 +52,8 @@ def _train(features: Path, output: Path, **kwargs: Any) -> tuple[train.TrainSumm
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(train, "save_model", spy)
-        summary = train.train(
-            [features], output, model="svm-rbf", grid=GRID, seed=0, folds=3, **kwargs
-        )
+        options = train.TrainOptions(model="svm-rbf", grid=GRID, seed=0, folds=3, **kwargs)
+        summary = train.train([features], output, options)
     (pipeline,) = saved
     return summary, pipeline
 
@@ -65,7 +64,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Trained]:
     samples = make_samples()
     features = write_table(root / "features" / "synthetic.parquet", samples)
     summary, pipeline = _train(features, root / "models" / "svm.skops")
-    yield Trained(samples, features, summary.model, summary.card, pipeline)
+    yield Trained(samples, features, summary.model, summary.card.to_json(), pipeline)
 
 
 @pytest.fixture(scope="module")
@@ -340,15 +339,15 @@ def test_evaluate_bad_baseline_is_exit_2(trained: Trained, tmp_path: Path) -> No
     assert code == 2 and "--baseline" in message
 
 
-def test_probs_out_scores_identically(
+def test_output_probs_score_identically(
     trained: Trained, report: dict[str, Any], tmp_path: Path
 ) -> None:
     probs = tmp_path / "probs.parquet"
     plot = tmp_path / "x.png"
-    code, _, _ = invoke(
-        "evaluate", trained.model, trained.features, "--probs-out", probs, "--plot", plot
+    code, _, message = invoke(
+        "evaluate", trained.model, trained.features, "-o", probs, "--plot", plot
     )
-    assert code == 0
+    assert code == 0 and "deprecated" not in message
     table = read_probs(probs)
     assert table.classes == list(CLASSES) and len(table) == 18
     np.testing.assert_allclose(table.P.sum(axis=1), 1.0, atol=1e-9)
@@ -361,6 +360,30 @@ def test_probs_out_scores_identically(
     assert again["ece"] == pytest.approx(report["ece"])
     assert again["model"] == str(trained.model)
     assert plot.read_bytes()[:8] == PNG_SIGNATURE
+    # the old name still writes the same table, with a one-line notice on stderr
+    old = tmp_path / "old.parquet"
+    code, _, message = invoke("evaluate", trained.model, trained.features, "--probs-out", old)
+    assert code == 0 and old.read_bytes() == probs.read_bytes()
+    assert message.strip().splitlines() == [
+        "warning: --probs-out is deprecated and will be removed; use -o/--output"
+    ]
+    assert "--probs-out" not in invoke("evaluate", "--help")[1]
+
+
+def test_json_outputs_are_the_results_documents(trained: Trained, tmp_path: Path) -> None:
+    # train --json prints the card file's document; evaluate --json the report's to_json()
+    model = tmp_path / "m.skops"
+    code, stdout, _ = invoke(
+        "train", trained.features, "-o", model, "--grid", "C=1,8", "--grid", "gamma=0.5",
+        "--folds", "3", "--json",
+    )  # fmt: skip
+    assert code == 0
+    printed = json.loads(stdout)
+    assert printed == json.loads(card_path(model).read_text())
+    assert set(printed) == set(trained.card) and printed["params"] == trained.card["params"]
+    code, stdout, _ = invoke("evaluate", model, trained.features, "--json")
+    assert code == 0
+    assert json.loads(stdout) == evaluate([model, trained.features]).report.to_json()
 
 
 def test_evaluate_unknown_label_exits_2(trained: Trained, tmp_path: Path) -> None:

@@ -73,7 +73,7 @@ def test_fast_search_scores_fewer_points_and_keeps_the_full_grids_choice() -> No
     for c in fast.candidates:  # same folds: the same scores as the full grid's
         assert by_params[json.dumps(c.params, sort_keys=True)] == c.scores
     assert fast.chosen.mean == full.chosen.mean
-    with pytest.raises(ConfigError, match="--search 'halving'"):
+    with pytest.raises(ConfigError, match="^grid search 'halving': unknown"):
         select(spec, s.X, y, s.groups, search="halving")
 
 
@@ -117,7 +117,11 @@ def test_drop_small_classes_drops_exactly_the_single_run_class(tmp_path: Path) -
     features = write_table(tmp_path / "features" / "synthetic.parquet", s)
     model = tmp_path / "m.skops"
     code, _, message = invoke("train", features, "-o", model, "--model", "lda")
-    assert code == 2 and "'sand' has 1" in message and "--drop-small-classes" in message
+    assert code == 2 and message == (
+        "grouped cross-validation needs two or more groups (runs/recordings) of every class; "
+        "'sand' has 1; record more runs, leave such classes out with --drop-small-classes, "
+        "or use --cv split / --cv stratified"
+    )
     code, stdout, message = invoke(
         "train", features, "-o", model, "--model", "lda", "--drop-small-classes"
     )
@@ -264,3 +268,25 @@ def test_auto_keeps_the_model_best_on_a_constructed_table(
     assert "auto: lda" in stdout and "← chosen" in stdout
     code, _, message = invoke("train", features, "-o", model, "--model", "auto", "--grid", "C=1")
     assert code == 2 and "--model auto" in message
+
+
+def test_core_errors_name_the_option_that_carried_the_value(tmp_path: Path) -> None:
+    # the core says what is wrong with a value; train's line names the flag and the fix
+    features = write_table(tmp_path / "synthetic.parquet", make_samples())
+    model = tmp_path / "m.skops"
+    expected = {
+        ("--cv", "loo"): "--cv 'loo': unknown (use grouped, stratified or split)",
+        ("--scaler", "robust"): "--scaler 'robust': unknown (use minmax or standard)",
+        ("--search", "halving"): "--search 'halving': unknown (use fast or full)",
+        ("--model", "nope"): "--model 'nope': unknown (available: "
+        + ", ".join(MODELS) + "); or auto (the best of a grouped-CV portfolio)",
+        ("--test-size", "1.5"): "--test-size 1.5: the test share must lie strictly between 0 "
+        "and 1",
+    }  # fmt: skip
+    for (flag, value), line in expected.items():
+        extra = ("--repeat", "2") if flag == "--test-size" else ()
+        code, _, message = invoke("train", features, "-o", model, flag, value, *extra)
+        assert (code, message) == (2, line), flag
+    code, _, message = invoke("train", features, "-o", model, "--grid", "bogus=1")
+    assert code == 2 and message.startswith("--grid bogus: not a parameter of this model (one of:")
+    assert not model.exists()

@@ -25,6 +25,44 @@ class ConfigError(TerrainctlError):
     exit_code = 2
 
 
+class InvalidValueError(ConfigError):
+    """A value given to a core function is invalid, said in the core's words.
+
+    ``name`` says what is at fault in the core's terms (``protocol``, ``groups``,
+    ``samples``, ``model``, ``fit``, ``scaler``, ``search``, ``grid``, ``audit``,
+    ``repeats``, ``test_size``, ``repeat_split``, ``window``, ``method``), ``value`` the
+    value given and ``reason`` what is wrong with it. The message is
+    ``<subject> <value>: <reason>`` (or the reason alone when it already names the value);
+    the layer that knows which option carried the value re-raises it with
+    :meth:`for_option`, which names the flag and adds the fix.
+    """
+
+    def __init__(
+        self,
+        reason: str,
+        *,
+        name: str,
+        value: object = None,
+        subject: str = "",
+        shown: str | None = None,
+    ) -> None:
+        self.reason = reason
+        self.name = name
+        self.value = value
+        if shown is None:
+            shown = repr(value) if isinstance(value, str) else str(value)
+        self.shown = shown
+        head = f"{subject} {self.shown}".strip() if subject else ""
+        super().__init__(f"{head}: {reason}" if head else reason)
+
+    def for_option(self, flag: str, fix: str = "") -> ConfigError:
+        """This error as the user meets it: ``<flag> <value>: <reason>; <fix>`` (a reason that
+        already names the value without the flag prefix when ``flag`` is empty)."""
+        head = f"{flag} {self.shown}".strip() if flag else ""
+        text = f"{head}: {self.reason}" if head else self.reason
+        return ConfigError(f"{text}; {fix}" if fix else text)
+
+
 class DatasetError(TerrainctlError):
     """A dataset directory cannot be read as a set of recordings."""
 
@@ -90,6 +128,7 @@ __all__ = [
     "FeatureError",
     "IngestFailuresError",
     "InternalError",
+    "InvalidValueError",
     "MessageError",
     "ModelError",
     "OutputError",

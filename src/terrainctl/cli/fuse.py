@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli import app, json_out, out
+from terrainctl.cli._flags import JSON_HELP, OUTPUT_HELP, Flags, named_options
+
+if TYPE_CHECKING:
+    from terrainctl.stages.fuse import FuseResult, RuleScores, StageScores, SubsetScores
+
+# the core's errors (terrainctl.errors.InvalidValueError names) → the option and the fix
+FUSE_FLAGS: Flags = {"method": ("--calibrate", "")}
 
 
 @app.command()
@@ -53,39 +60,44 @@ def fuse(
         int, typer.Option("--seed", help="Random seed for calibration / stacking folds.")
     ] = 0,
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Fused probability table to write.")
+        Path | None,
+        typer.Option("-o", "--output", help=OUTPUT_HELP.format("Fused probability table")),
     ] = None,
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Bar chart of the rules (PNG).")
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help=JSON_HELP.format("result"))] = False,
 ) -> None:
     """Combine classifiers' probabilities by Kittler's rules (seed 000 Eqs. 5–8, Tables 2–4)."""
-    from dataclasses import asdict
-
     from terrainctl.stages.fuse import fuse as run_fuse
 
-    result = run_fuse(
-        probs,
-        rule=rule,
-        align=align,
-        tolerance_s=tolerance,
-        split=split,
-        subsets=subsets,
-        stages=stage,
-        calibrate=calibrate,
-        seed=seed,
-        output=output,
-    )
+    with named_options(FUSE_FLAGS):
+        result = run_fuse(
+            probs,
+            rule=rule,
+            align=align,
+            tolerance_s=tolerance,
+            split=split,
+            subsets=subsets,
+            stages=stage,
+            calibrate=calibrate,
+            seed=seed,
+            output=output,
+        )
+    doc = result.to_json()
     if plot is not None:
         from terrainctl.io.plots import bars_png
 
-        bars_png(
-            result.rules, plot, f"fusion of {' + '.join(result.names)} ({result.n_samples} samples)"
-        )
+        title = f"fusion of {' + '.join(result.names)} ({result.n_samples} samples)"
+        bars_png(doc["rules"], plot, title)
     if as_json:
-        json_out(asdict(result))
+        json_out(doc)
         return
+    _print_result(result, calibrate)
+
+
+def _print_result(result: FuseResult, calibrate: str | None) -> None:
+    """Flags, the pairing line, calibration, the rules, stacking, subsets, stages, output."""
     for flag in result.flags:
         out.print(f"[yellow]{escape(flag)}[/yellow]")
     unpaired = ", ".join(f"{n}: {k}" for n, k in result.unpaired.items() if k)
@@ -99,71 +111,68 @@ def fuse(
         for column in ("modality", "ECE before", "ECE after"):
             cal.add_column(column, justify="left" if column == "modality" else "right")
         for name, e in result.calibration.items():
-            cal.add_row(name, f"{e['before']:.4f}", f"{e['after']:.4f}")
+            cal.add_row(name, f"{e.before:.4f}", f"{e.after:.4f}")
         out.print(cal)
     out.print(_rules_table(result.rules, "rules"))
-    if result.stacking and "skipped" in result.stacking:
-        out.print(escape(f"stacking: not scored ({result.stacking['skipped']})"), highlight=False)
-    elif result.stacking:
-        st = result.stacking
+    st = result.stacking
+    if st is not None and st.skipped is not None:
+        out.print(escape(f"stacking: not scored ({st.skipped})"), highlight=False)
+    elif st is not None:
         out.print(
-            f"stacking: {st['combiner']}, scored out of fold ({st['protocol']}, "
-            f"{st['n_folds']} folds)",
+            f"stacking: {st.combiner}, scored out of fold ({st.protocol}, {st.n_folds} folds)",
             highlight=False,
         )
     if result.subsets:
         out.print(_subsets_table(result.subsets))
     if result.stages:
-        table = Table(title="acquisition stages", title_justify="left")
-        for column in (
-            "stage",
-            "modalities",
-            "best rule",
-            "accuracy",
-            "macro precision",
-            "macro recall",
-        ):
-            table.add_column(
-                column, justify="right" if column.startswith(("acc", "macro")) else "left"
-            )
-        for i, s in enumerate(result.stages, 1):
-            table.add_row(
-                str(i),
-                " + ".join(s["modalities"]),
-                s["best"],
-                f"{s['accuracy']:.4f}",
-                f"{s['macro_precision']:.4f}",
-                f"{s['macro_recall']:.4f}",
-            )
-        out.print(table)
+        out.print(_stages_table(result.stages))
     if result.written:
-        out.print(escape(f"wrote {result.written['path']} ({result.written['rule']} rule)"))
+        out.print(escape(f"wrote {result.written.path} ({result.written.rule} rule)"))
 
 
-def _rules_table(rules: dict[str, dict[str, float]], title: str) -> Table:
+def _rules_table(rules: dict[str, RuleScores], title: str) -> Table:
     table = Table(title=title, title_justify="left")
     table.add_column("")
-    best = max(rules, key=lambda r: rules[r]["accuracy"])
+    best = max(rules, key=lambda r: rules[r].accuracy)
     for name in rules:
         table.add_column(
             f"[bold]{name}[/bold]" if name == best and len(rules) > 1 else name, justify="right"
         )
     for metric in ("accuracy", "macro_precision", "macro_recall"):
-        table.add_row(metric.replace("_", " "), *(f"{rules[r][metric]:.4f}" for r in rules))
+        table.add_row(
+            metric.replace("_", " "), *(f"{getattr(rules[r], metric):.4f}" for r in rules)
+        )
     return table
 
 
-def _subsets_table(subsets: list[dict[str, Any]]) -> Table:
+def _subsets_table(subsets: list[SubsetScores]) -> Table:
     table = Table(title="modality subsets: accuracy per rule", title_justify="left")
-    rules = next((list(s["rules"]) for s in subsets if s["best"] != "single"), [])
+    rules = next((list(s.rules) for s in subsets if s.best != "single"), [])
     table.add_column("modalities", overflow="fold")
     for rule in rules:
         table.add_column(rule, justify="right")
     table.add_column("best", justify="right")
     for s in subsets:
-        if s["best"] == "single":
-            cells = [f"{s['rules']['single']['accuracy']:.3f}"] + [""] * (len(rules) - 1)
+        if s.best == "single":
+            cells = [f"{s.rules['single'].accuracy:.3f}"] + [""] * (len(rules) - 1)
         else:
-            cells = [f"{s['rules'][r]['accuracy']:.3f}" for r in rules]
-        table.add_row("+".join(s["modalities"]), *cells, s["best"])
+            cells = [f"{s.rules[r].accuracy:.3f}" for r in rules]
+        table.add_row("+".join(s.modalities), *cells, s.best)
+    return table
+
+
+def _stages_table(stages: list[StageScores]) -> Table:
+    table = Table(title="acquisition stages", title_justify="left")
+    columns = ("stage", "modalities", "best rule", "accuracy", "macro precision", "macro recall")
+    for column in columns:
+        table.add_column(column, justify="right" if column.startswith(("acc", "macro")) else "left")
+    for i, s in enumerate(stages, 1):
+        table.add_row(
+            str(i),
+            " + ".join(s.modalities),
+            s.best,
+            f"{s.scores.accuracy:.4f}",
+            f"{s.scores.macro_precision:.4f}",
+            f"{s.scores.macro_recall:.4f}",
+        )
     return table

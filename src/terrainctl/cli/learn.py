@@ -1,10 +1,12 @@
-"""``train``, ``evaluate`` and ``fuse``: parse, call one library function, print."""
+"""``train`` and ``evaluate``: parse, call one library function, print."""
 
 from __future__ import annotations
 
 import json
+import os
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.markup import escape
@@ -20,7 +22,37 @@ from terrainctl.cli import (
     out,
     report_skipped,
 )
+from terrainctl.cli._flags import (
+    JOBS_HELP,
+    JSON_HELP,
+    OUTPUT_HELP,
+    Flags,
+    deprecated_alias,
+    named_options,
+)
 from terrainctl.errors import ConfigError, QualityGateError
+
+if TYPE_CHECKING:
+    from terrainctl.stages.evaluate import Report
+    from terrainctl.stages.train import ModelCard, TrainOptions, TrainResult
+
+# the core's errors (terrainctl.errors.InvalidValueError names) → the option and the fix
+TRAIN_FLAGS: Flags = {
+    "protocol": ("--cv", ""),
+    "groups": ("", "record more runs, leave such classes out with --drop-small-classes, "
+                   "or use --cv split / --cv stratified"),
+    "model": ("--model", "or auto (the best of a grouped-CV portfolio)"),
+    "fit": ("--model", "try another --model or --grid"),
+    "scaler": ("--scaler", ""),
+    "search": ("--search", ""),
+    "grid": ("--grid", ""),
+    "audit": ("--leakage-audit", ""),
+    "repeats": ("--repeat", ""),
+    "test_size": ("--test-size", ""),
+    "repeat_split": ("--repeat", "lower --test-size, record more runs, or use --cv stratified"),
+    "window": ("--repeat-cycles", ""),
+}  # fmt: skip
+EVALUATE_FLAGS: Flags = {"window": ("--decision-cycles", "")}
 
 
 def _value(text: str) -> Any:
@@ -57,7 +89,9 @@ def train(
             "captures or a raw dataset."
         ),
     ],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.skops).")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help=OUTPUT_HELP.format("Model file (.skops)"))
+    ],
     model: Annotated[
         str,
         typer.Option(
@@ -97,7 +131,7 @@ def train(
         int | None,
         typer.Option(
             "--jobs",
-            help="Fits run in parallel (default: all cores; threads under 2,000 rows).",
+            help=JOBS_HELP,
             show_default=False,
         ),
     ] = None,
@@ -132,9 +166,17 @@ def train(
         int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
     ] = 0,
     test_size: Annotated[float, typer.Option("--test-size", help="Test share of --repeat.")] = 0.5,
-    cycles: Annotated[
-        int, typer.Option("--cycles", help="--repeat also scores k consecutive samples at once.")
+    repeat_cycles: Annotated[
+        int,
+        typer.Option(
+            "--repeat-cycles",
+            help="--repeat also scores one decision per k consecutive test samples (product).",
+        ),
     ] = 1,
+    cycles: Annotated[
+        int | None,
+        typer.Option("--cycles", hidden=True, help="Old name of --repeat-cycles."),
+    ] = None,
     label_with: Annotated[
         str | None,
         typer.Option("--label-with", help="Manifest param joined to the label, e.g. gait."),
@@ -143,141 +185,168 @@ def train(
         Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
     ] = None,
     keep_going: KeepGoingRaw = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the model card as JSON.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help=JSON_HELP.format("model card"))] = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
 
     The final model is fit on the train split (when the table has one), cross-validated
     with folds grouped by run so that windows of one run never sit on both sides.
     """
-    import os
-
-    from terrainctl.execution import joblib_on
-    from terrainctl.stages.train import train as run_train
+    from terrainctl.stages.train import TrainOptions
 
     if folds < 2:
         msg = f"--folds {folds}: cross-validation needs at least 2 folds"
         raise ConfigError(msg)
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-    )
+    _check_jobs(jobs)
+    repeat_cycles = deprecated_alias(repeat_cycles, cycles, "--cycles", "--repeat-cycles", err)
+    _check_cycles("--repeat-cycles", repeat_cycles)
+    options = TrainOptions(
+        model=model, extractors=extractor, scaler=scaler, cv=cv, folds=folds, seed=seed,
+        grid=parse_grid(grid), search=search, leakage_audit=leakage_audit, jobs=jobs,
+        repeat=repeat, test_size=test_size,
+        repeat_cycles=repeat_cycles,
+        label_with=label_with, captures=captures, keep_going=keep_going, oof_probs=oof_probs,
+        drop_small=drop_small_classes,
+    )  # fmt: skip
+    result = _run_train(sources, output, options, scheduler)
+    report_skipped(result.card.skipped_recordings)
+    if as_json:
+        json_out(result.card.to_json())
+        return
+    out.print(_card_table(result))
+
+
+def _check_cycles(flag: str, k: int) -> None:
+    if k < 1:
+        msg = f"{flag} {k}: give 1 or more (1: one decision per sample)"
+        raise ConfigError(msg)
+
+
+def _check_jobs(jobs: int | None) -> None:
     if jobs is not None and jobs < 1:
         msg = f"--jobs {jobs}: give 1 or more (default: all {os.cpu_count()} cores)"
         raise ConfigError(msg)
+
+
+def _run_train(
+    sources: list[Path], output: Path, options: TrainOptions, scheduler: str | None
+) -> TrainResult:
+    """``stages.train.train`` on the ``--jobs`` / ``--scheduler`` executor, with progress
+    bars on stderr (a terminal only)."""
+    from terrainctl.execution import joblib_on
+    from terrainctl.stages.train import TrainProgress
+    from terrainctl.stages.train import train as run_train
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
     with (
         executor_for(1, scheduler) as executor,
-        joblib_on(executor, jobs) as n_jobs,
+        joblib_on(executor, options.jobs) as n_jobs,
         Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
+        named_options(TRAIN_FLAGS),
     ):
-        task = bars.add_task(f"{model} grid", total=None)
-        summary = run_train(
-            sources,
-            output,
-            model=model,
-            extractors=extractor,
-            scaler=scaler,
-            cv=cv,
-            folds=folds,
-            seed=seed,
-            grid=parse_grid(grid),
-            leakage_audit=leakage_audit,
-            jobs=n_jobs,
-            search=search,
-            oof_probs=oof_probs,
-            drop_small=drop_small_classes,
+        task = bars.add_task(f"{options.model} grid", total=None)
+        progress = TrainProgress(
             on_model=lambda name: bars.update(task, description=f"auto: {name}", completed=0),
             on_candidate=lambda i, n: bars.update(task, completed=i, total=n),
-            repeat=repeat,
-            test_size=test_size,
-            label_with=label_with,
-            captures=captures,
-            cycles=cycles,
-            keep_going=keep_going,
             on_split=lambda i, n: bars.update(task, description="repeats", completed=i, total=n),
         )
-    card = summary.card
-    skipped = {s["source"]: s for t in card["features"]["tables"]
-               for s in t.get("skipped_recordings", [])}  # fmt: skip
-    report_skipped(list(skipped.values()))
-    if as_json:
-        json_out(card)
-        return
+        return run_train(sources, output, replace(options, jobs=n_jobs), progress)
+
+
+def _card_table(result: TrainResult) -> Table:
+    """The model card as the table ``train`` prints: one row per part of the card."""
+    card = result.card
     table = Table(
-        title=escape(f"train {card['model']} → {summary.model}"),
+        title=escape(f"train {card.model} → {result.model}"),
         title_justify="left",
         show_header=False,
     )
     table.add_column("what")
     table.add_column("value", overflow="fold")
-    training = card["training"]
-    if training.get("dropped_classes"):
-        dropped = training["dropped_classes"]
-        table.add_row(
+    for what, value in (
+        *_training_rows(card), *_search_rows(card), *_score_rows(card),
+        ("fit time", f"{card.fit_time_s:.2f} s"), ("card", escape(str(result.card_path))),
+    ):  # fmt: skip
+        table.add_row(what, value)
+    return table
+
+
+def _training_rows(card: ModelCard) -> list[tuple[str, str]]:
+    """What the model was fit on: dropped classes, samples, features."""
+    rows = []
+    training = card.training
+    if training.dropped_classes:
+        dropped = training.dropped_classes
+        rows.append((
             "dropped classes",
             f"{len(dropped)} with one group: "
             + ", ".join(f"{c} ({n} rows)" for c, n in dropped.items()),
-        )
-    table.add_row(
+        ))  # fmt: skip
+    rows.append((
         "samples",
-        f"{training['n_samples']} ({training['fit_on']}), "
-        f"{len(card['classes'])} classes, {training['n_groups']} groups",
-    )
-    table.add_row(
+        f"{training.n_samples} ({training.fit_on}), "
+        f"{len(card.classes)} classes, {training.n_groups} groups",
+    ))  # fmt: skip
+    rows.append((
         "features",
-        f"{len(card['features']['names'])} from "
-        + " + ".join(t["extractor"] for t in card["features"]["tables"]),
-    )
-    if card.get("auto"):
-        for row in card["auto"]["candidates"]:
-            mark = " ← chosen" if row["model"] == card["auto"]["chosen"] else ""
-            table.add_row(
-                f"auto: {row['model']}",
-                row["error"]
-                if "error" in row
-                else f"CV {row['mean']:.4f} ± {row['std']:.4f}, {row['n_candidates']} "
-                f"candidates, {row['time_s']:.1f} s{mark}",
-            )
-    grid_info = card["grid"]
-    searched = (
-        f" ({grid_info['search']} search of {grid_info['n_points']})"
-        if grid_info.get("n_points", 0) > 1
-        else ""
-    )
-    if grid_info.get("fallback"):
-        table.add_row(
+        f"{len(card.features.names)} from "
+        + " + ".join(t.extractor for t in card.features.tables),
+    ))  # fmt: skip
+    return rows
+
+
+def _search_rows(card: ModelCard) -> list[tuple[str, str]]:
+    """How the model and its hyper-parameters were chosen: auto, the grid, the CV score."""
+    rows = []
+    if card.auto is not None:
+        for row in card.auto.candidates:
+            mark = " ← chosen" if row.model == card.auto.chosen else ""
+            rows.append((
+                f"auto: {row.model}",
+                row.error
+                if row.error is not None
+                else f"CV {row.mean:.4f} ± {row.std:.4f}, {row.n_candidates} "
+                f"candidates, {row.time_s:.1f} s{mark}",
+            ))  # fmt: skip
+    grid = card.grid
+    searched = f" ({grid.search} search of {grid.n_points})" if grid.n_points > 1 else ""
+    if grid.fallback:
+        rows.append((
             "fallback grid",
-            f"{json.dumps(grid_info['fallback']['space'])}: the default grid fits nowhere "
-            f"({grid_info['fallback']['reason']})",
-        )
-    table.add_row(
+            f"{json.dumps(grid.fallback['space'])}: the default grid fits nowhere "
+            f"({grid.fallback['reason']})",
+        ))  # fmt: skip
+    rows.append((
         "grid",
-        f"{len(grid_info['results'])} candidates{searched}; chosen "
-        + (json.dumps(card["params"]) if card["params"] else "defaults"),
-    )
-    cvs = card["cv"]
-    table.add_row(
-        f"CV {cvs['protocol']} ({cvs['n_folds']} folds)",
-        f"accuracy {cvs['mean']:.4f} ± {cvs['std']:.4f}",
-    )
-    if card["leakage_audit"]:
-        a = card["leakage_audit"]
-        table.add_row(
+        f"{len(grid.results)} candidates{searched}; chosen "
+        + (json.dumps(card.params) if card.params else "defaults"),
+    ))  # fmt: skip
+    cv = card.cv
+    rows.append((f"CV {cv['protocol']} ({cv['n_folds']} folds)",
+                 f"accuracy {cv['mean']:.4f} ± {cv['std']:.4f}"))  # fmt: skip
+    return rows
+
+
+def _score_rows(card: ModelCard) -> list[tuple[str, str]]:
+    """The other scores: leakage audit, test split, random splits, out-of-fold table."""
+    rows = []
+    if card.leakage_audit:
+        a = card.leakage_audit
+        rows.append((
             "leakage audit",
             f"stratified {a['stratified']:.4f} − grouped "
             f"{a['grouped']:.4f} = {a['optimism']:+.4f} optimism",
-        )
-    if card["test"]:
-        t = card["test"]
-        table.add_row(
-            f"test split ({t['n_samples']})",
-            f"accuracy {t['accuracy']:.4f}, macro "
-            f"precision {t['macro_precision']:.4f}, recall {t['macro_recall']:.4f}",
-        )
-    if card["repeats"]:
-        r = card["repeats"]
+        ))  # fmt: skip
+    if card.test is not None:
+        t = card.test
+        rows.append((
+            f"test split ({t.n_samples})",
+            f"accuracy {t.accuracy:.4f}, macro "
+            f"precision {t.macro_precision:.4f}, recall {t.macro_recall:.4f}",
+        ))  # fmt: skip
+    if card.repeats:
+        r = card.repeats
         rates = ", ".join(
             f"{c} {'-' if v is None else f'{v:.3f}'}" for c, v in r["per_class"].items()
         )
@@ -286,42 +355,41 @@ def train(
             if r.get("total_cycles") is not None
             else ""
         )
-        table.add_row(
+        rows.append((
             f"{r['repeats']} {r['protocol']} splits",
             f"mean rate {r['total']:.4f} ± {r['total_std']:.4f}{multi}; {rates}",
-        )
-    if card.get("out_of_fold"):
-        o = card["out_of_fold"]
-        table.add_row(
+        ))  # fmt: skip
+    if card.out_of_fold is not None:
+        o = card.out_of_fold
+        rows.append((
             "out-of-fold probs",
-            f"{o['path']} ({o['n_samples']} rows, {o['protocol']} {o['n_folds']} folds, "
-            f"accuracy {o['accuracy']:.4f})",
-        )
-    table.add_row("fit time", f"{card['fit_time_s']:.2f} s")
-    table.add_row("card", escape(str(summary.card_path)))
-    out.print(table)
+            f"{o.path} ({o.n_samples} rows, {o.protocol} {o.n_folds} folds, "
+            f"accuracy {o.accuracy:.4f})",
+        ))  # fmt: skip
+    return rows
 
 
-def confusion_table(report: dict[str, Any]) -> Table:
+def confusion_table(report: Report) -> Table:
     """The confusion matrix, true classes down (numbered), predicted classes across."""
-    classes = report["classes"]
+    scores = report.scores
+    classes = scores.classes
     title = "confusion (rows true, columns predicted)"
-    if report.get("in_sample"):
+    if report.in_sample:
         title += " · IN-SAMPLE (trained on these recordings)"
     table = Table(title=title, title_justify="left")
     table.add_column("true class")
     for k in range(len(classes)):
         table.add_column(str(k + 1), justify="right")
     table.add_column("recall", justify="right")
-    for i, row in enumerate(report["confusion"]):
-        recall = report["per_class"][classes[i]]["recall"]
+    for i, row in enumerate(scores.confusion):
+        recall = scores.per_class[classes[i]]["recall"]
         cells = [
             f"[bold]{v}[/bold]" if j == i else (str(v) if v else "·") for j, v in enumerate(row)
         ]
         table.add_row(escape(f"{i + 1} {classes[i]}"), *cells, f"{recall:.2f}")
     precision = [
-        f".{round(100 * report['per_class'][c]['precision']):02d}"
-        if report["per_class"][c]["precision"] < 1
+        f".{round(100 * scores.per_class[c]['precision']):02d}"
+        if scores.per_class[c]["precision"] < 1
         else "1"
         for c in classes
     ]
@@ -358,15 +426,29 @@ def evaluate(
         float,
         typer.Option("--max-drop", help="Largest allowed drop of any macro score vs --baseline."),
     ] = 0.0,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "-o", "--output", help=OUTPUT_HELP.format("Probability table scored (for fuse)")
+        ),
+    ] = None,
     probs_out: Annotated[
-        Path | None, typer.Option("--probs-out", help="Write the probability table (for fuse).")
+        Path | None, typer.Option("--probs-out", hidden=True, help="Old name of --output.")
     ] = None,
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Confusion-matrix heatmap PNG.")
     ] = None,
-    cycles: Annotated[
-        int, typer.Option("--cycles", help="One decision per k consecutive samples (product).")
+    decision_cycles: Annotated[
+        int,
+        typer.Option(
+            "--decision-cycles",
+            help="One decision per k consecutive samples of a recording (product).",
+        ),
     ] = 1,
+    cycles: Annotated[
+        int | None,
+        typer.Option("--cycles", hidden=True, help="Old name of --decision-cycles."),
+    ] = None,
     collapse: Annotated[
         bool, typer.Option("--collapse", help="Score label/param classes by label alone.")
     ] = False,
@@ -374,7 +456,7 @@ def evaluate(
         Path | None, typer.Option("--captures", help="Captures for a --label-with model.")
     ] = None,
     as_json: Annotated[
-        bool, typer.Option("--json", help="Print the report as JSON (schema report).")
+        bool, typer.Option("--json", help=JSON_HELP.format("report (schema report)"))
     ] = False,
 ) -> None:
     """Confusion matrix, precision / recall / F1 and quality gates; exit 5 when a gate fails.
@@ -383,49 +465,56 @@ def evaluate(
     """
     from terrainctl.stages.evaluate import evaluate as run_evaluate
 
-    result = run_evaluate(
-        sources,
-        split=split,
-        baseline=baseline,
-        max_drop=max_drop,
-        probs_out=probs_out,
-        plot=plot,
-        cycles=cycles,
-        collapse=collapse,
-        captures=captures,
-        minimums={
-            "accuracy": min_accuracy,
-            "macro_precision": min_precision,
-            "macro_recall": min_recall,
-        },
+    decision_cycles = deprecated_alias(
+        decision_cycles, cycles, "--cycles", "--decision-cycles", err
     )
-    report = result.report
-    if as_json:
-        json_out(report)
-    else:
-        out.print(confusion_table(report))
-        out.print(
-            f"{report['source']} · split {report['split']} · {report['n_samples']} samples: "
-            f"accuracy {report['accuracy']:.4f}, macro precision {report['macro_precision']:.4f}, "
-            f"recall {report['macro_recall']:.4f}, F1 {report['macro_f1']:.4f}, "
-            f"ECE {report['ece']:.4f}",
-            highlight=False,
+    _check_cycles("--decision-cycles", decision_cycles)
+    with named_options(EVALUATE_FLAGS):
+        result = run_evaluate(
+            sources,
+            split=split,
+            baseline=baseline,
+            max_drop=max_drop,
+            output=deprecated_alias(output, probs_out, "--probs-out", "-o/--output", err),
+            plot=plot,
+            cycles=decision_cycles,
+            collapse=collapse,
+            captures=captures,
+            minimums={
+                "accuracy": min_accuracy,
+                "macro_precision": min_precision,
+                "macro_recall": min_recall,
+            },
         )
-        if report.get("dropped_classes"):
-            left = ", ".join(f"{c} ({n})" for c, n in report["dropped_classes"].items())
-            out.print(escape(f"left out (the model was trained without them): {left}"),
-                      highlight=False)  # fmt: skip
-        if report.get("in_sample"):
-            out.print(
-                f"[yellow]in-sample: {report['n_in_sample']} of {report['n_samples']} samples "
-                "come from recordings the model was trained on (its card's "
-                "training.recording_ids); not a held-out score[/yellow]"
-            )
-        if report["absent"]:
-            out.print(
-                f"no test samples of: {', '.join(report['absent'])} (left out of macro averages)"
-            )
-        if report["pairing"] == "by-label":
-            out.print("[yellow]paired by label: for reproducing tables only[/yellow]")
+    if as_json:
+        json_out(result.report.to_json())
+    else:
+        _print_report(result.report)
     if result.failures:
         raise QualityGateError("; ".join(result.failures))
+
+
+def _print_report(report: Report) -> None:
+    """The confusion table, the scores' line, and a line for each caveat."""
+    s = report.scores
+    out.print(confusion_table(report))
+    out.print(
+        f"{report.source} · split {report.split} · {s.n_samples} samples: "
+        f"accuracy {s.accuracy:.4f}, macro precision {s.macro_precision:.4f}, "
+        f"recall {s.macro_recall:.4f}, F1 {s.macro_f1:.4f}, ECE {report.ece:.4f}",
+        highlight=False,
+    )
+    if report.dropped_classes:
+        left = ", ".join(f"{c} ({n})" for c, n in report.dropped_classes.items())
+        out.print(escape(f"left out (the model was trained without them): {left}"),
+                  highlight=False)  # fmt: skip
+    if report.in_sample:
+        out.print(
+            f"[yellow]in-sample: {report.n_in_sample} of {s.n_samples} samples "
+            "come from recordings the model was trained on (its card's "
+            "training.recording_ids); not a held-out score[/yellow]"
+        )
+    if s.absent:
+        out.print(f"no test samples of: {', '.join(s.absent)} (left out of macro averages)")
+    if report.pairing == "by-label":
+        out.print("[yellow]paired by label: for reproducing tables only[/yellow]")

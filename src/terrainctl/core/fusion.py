@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.errors import ConfigError
+from terrainctl.errors import ConfigError, InvalidValueError
 
 RULES = ("min", "max", "median", "product", "sum", "mean")
 
@@ -284,8 +284,7 @@ def consecutive_windows(
     """Non-overlapping runs of ``k`` consecutive samples of one recording: (m, k) row
     indices in time order, and how many trailing samples no full window held."""
     if k < 1:
-        msg = f"--cycles {k}: must be at least 1"
-        raise ConfigError(msg)
+        raise InvalidValueError("must be at least 1", name="window", value=k, subject="window size")
     recs = np.asarray(recordings, dtype=object)
     windows: list[NDArray[np.intp]] = []
     left = 0

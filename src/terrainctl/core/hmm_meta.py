@@ -24,7 +24,7 @@ connected HMMs of ``n_states`` states trained by Baum-Welch.
 ``predict_proba`` is the softmax of the log-likelihoods, so the product of the
 probabilities of k cycles ranks classes as the sum of their log-likelihoods, which with
 the cyclic chain equals the log-likelihood of the 8k-symbol sequence (``evaluate
---cycles k``). Only arrays are kept after ``fit`` (start, transition and emission
+--decision-cycles k``). Only arrays are kept after ``fit`` (start, transition and emission
 probabilities; the QDAs are scikit-learn's), so the model is a plain skops file.
 """
 

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrainctl.core.models import ModelSpec, build_pipeline, resolve_grid
-from terrainctl.errors import ConfigError
+from terrainctl.errors import ConfigError, InvalidValueError
 
 Splits = list[tuple[NDArray[np.intp], NDArray[np.intp]]]
 PROTOCOLS = ("grouped", "stratified")
@@ -44,10 +44,9 @@ def cv_splits(
         if per_class[fewest] < 2:
             msg = (
                 f"grouped cross-validation needs two or more groups (runs/recordings) of "
-                f"every class; {fewest!r} has {per_class[fewest]} — record more runs, leave such "
-                "classes out with --drop-small-classes, or use --cv split / --cv stratified"
+                f"every class; {fewest!r} has {per_class[fewest]}"
             )
-            raise ConfigError(msg)
+            raise InvalidValueError(msg, name="groups", value=protocol)
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         n_splits = min(folds, len(set(groups.tolist())), smallest)
         splitter: Any = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
@@ -56,11 +55,12 @@ def cv_splits(
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         if smallest < 2:
             msg = "stratified cross-validation needs at least two samples of every class"
-            raise ConfigError(msg)
+            raise InvalidValueError(msg, name="samples", value=protocol)
         splitter = StratifiedKFold(n_splits=min(folds, smallest), shuffle=True, random_state=seed)
         return [(tr, te) for tr, te in splitter.split(np.zeros(len(y)), y)]
-    msg = f"--cv {protocol!r}: unknown (use grouped, stratified or split)"
-    raise ConfigError(msg)
+    msg = f"unknown (use {' or '.join(PROTOCOLS)})"
+    subject = "cross-validation protocol"
+    raise InvalidValueError(msg, name="protocol", value=protocol, subject=subject)
 
 
 @dataclass
@@ -251,8 +251,8 @@ def select(
     import itertools
 
     if search not in SEARCHES:
-        msg = f"--search {search!r}: unknown (use {' or '.join(SEARCHES)})"
-        raise ConfigError(msg)
+        msg = f"unknown (use {' or '.join(SEARCHES)})"
+        raise InvalidValueError(msg, name="search", value=search, subject="grid search")
     base = build_pipeline(spec, scaler=scaler, seed=seed)
     space = resolve_grid(base, spec.grid if grid is None else grid)
     splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
@@ -306,10 +306,10 @@ def select(
         return again
     if not candidates:
         msg = (
-            f"--model {spec.name} cannot be fit on these features at any grid point "
-            f"({failures[-1] if failures else 'no grid point'}); try another --model or --grid"
+            "cannot be fit on these features at any grid point "
+            f"({failures[-1] if failures else 'no grid point'})"
         )
-        raise ConfigError(msg)
+        raise InvalidValueError(msg, name="fit", value=spec.name, subject="model", shown=spec.name)
     # the first of the best in grid order, as GridSearchCV picks
     best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
     chosen = candidates[best]
@@ -392,8 +392,8 @@ def fit_model(
             cv_splits(other, y, groups, folds=folds, seed=seed), jobs, [],
         )[0]  # fmt: skip
         if other_scores is None:
-            msg = f"--leakage-audit: {spec.name} cannot be fit on the {other} folds"
-            raise ConfigError(msg)
+            msg = f"{spec.name} cannot be fit on the {other} folds"
+            raise InvalidValueError(msg, name="audit", subject="leakage audit", shown="")
         by_protocol = {protocol: chosen.mean, other: float(np.mean(other_scores))}
         report_audit = {
             "grouped": by_protocol["grouped"],
@@ -490,9 +490,11 @@ def repeated_splits(
 
     from terrainctl.core.fusion import combine, consecutive_windows
 
-    if repeats < 1 or not 0 < test_size < 1:
-        msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"
-        raise ConfigError(msg)
+    if repeats < 1:
+        raise InvalidValueError("need 1 or more", name="repeats", value=repeats, subject="repeats")
+    if not 0 < test_size < 1:
+        msg = "the test share must lie strictly between 0 and 1"
+        raise InvalidValueError(msg, name="test_size", value=test_size, subject="test size")
     base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
 
     def head(labels: NDArray[Any]) -> NDArray[Any]:
@@ -514,11 +516,12 @@ def repeated_splits(
                 model = clone(base).fit(features[train], y[train])
         except (ValueError, np.linalg.LinAlgError) as err:
             msg = (
-                f"--repeat: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
-                "a class has too few training samples there — raise --test-size's "
-                "complement, record more runs, or use --cv stratified"
+                f"split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
+                "a class has too few training samples there"
             )
-            raise ConfigError(msg) from None
+            raise InvalidValueError(
+                msg, name="repeat_split", value=i + 1, subject="repeated splits", shown=""
+            ) from None
         predicted = head(model.predict(features[test]))
         truth = head(y[test])
         if cycles > 1 and recordings is not None and times_ns is not None:

@@ -7,7 +7,7 @@ precision / recall / F1, accuracy and the expected calibration error; quality ga
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,146 +16,115 @@ import numpy as np
 from terrainctl import __version__
 from terrainctl.core.calibration import expected_calibration_error
 from terrainctl.core.metrics import GATED, check_gates, compare_baseline, score
-from terrainctl.errors import ConfigError, DatasetError, ModelError
+from terrainctl.errors import ConfigError, DatasetError, InvalidValueError
 from terrainctl.io.dataset import read_document, validate
-from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
-from terrainctl.io.model_store import card_path, load_model, read_card
+from terrainctl.io.model_store import card_path, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
+from terrainctl.stages._inputs import predict_probs, select_split, take_rows
+
+
+@dataclass
+class Scores:
+    """The core's scores (:func:`terrainctl.core.metrics.score`): the confusion matrix
+    (rows true, columns predicted, in ``classes`` order), accuracy, macro and per-class
+    precision / recall / F1 (``per_class[c]``: precision, recall, f1, support)."""
+
+    n_samples: int
+    classes: list[str]
+    confusion: list[list[int]]
+    accuracy: float
+    macro_precision: float
+    macro_recall: float
+    macro_f1: float
+    per_class: dict[str, dict[str, float]]
+    absent: list[str]
+
+
+@dataclass
+class Gate:
+    """One ``--min-*`` threshold and the value it was checked against."""
+
+    metric: str
+    minimum: float
+    value: float
+    passed: bool
+
+
+@dataclass
+class BaselineComparison:
+    """``--baseline``: per gated metric the baseline, current value and change."""
+
+    path: str
+    max_drop: float
+    changes: dict[str, dict[str, float]]
+
+
+@dataclass
+class Report:
+    """The evaluation report (schema ``report``); :meth:`to_json` is ``evaluate --json``."""
+
+    terrainctl_version: str
+    source: str
+    model: str | None
+    split: str
+    scores: Scores
+    ece: float
+    pairing: str | None
+    cycles: int
+    cycles_dropped: int
+    dropped_classes: dict[str, int]
+    in_sample: bool | None
+    n_in_sample: int | None
+    gates: list[Gate] = field(default_factory=list)
+    baseline: BaselineComparison | None = None
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+    def to_json(self) -> dict[str, Any]:
+        """The report document: the scores' keys at the top level, beside the rest."""
+        doc = asdict(self)
+        scores: dict[str, Any] = doc.pop("scores")
+        return scores | doc | {"passed": self.passed}
 
 
 @dataclass
 class Evaluation:
-    """The report, the probabilities scored, and the lines of every failed gate."""
+    """The report and the probabilities scored."""
 
-    report: dict[str, Any]
+    report: Report
     probs: ProbTable
-    failures: list[str]
+
+    @property
+    def failures(self) -> list[str]:
+        """The line of every failed gate or baseline comparison (none: passed)."""
+        return self.report.failures
 
 
-def _check_card(card: dict[str, Any], table: FeatureTable, model: Path) -> None:
-    """Refuse features that differ from the model card's, naming what differs."""
-    expected = card["features"]["tables"]
-    if [t["extractor"] for t in expected] != [s.extractor for s in table.sources]:
-        want = " + ".join(t["extractor"] for t in expected)
-        msg = f"{model}: trained on {want}, given {table.name}; pass the same feature tables"
-        raise ModelError(msg)
-    for want, got in zip(expected, table.sources, strict=True):
-        diffs = []
-        if want["extractor_version"] != got.extractor_version:
-            diffs.append(f"extractor version {got.extractor_version} ≠ {want['extractor_version']}")
-        for key in sorted(set(want["params"]) | set(got.params)):
-            if want["params"].get(key) != got.params.get(key):
-                diffs.append(f"params.{key} {got.params.get(key)!r} ≠ {want['params'].get(key)!r}")
-        if want["feature_names_sha256"] != got.feature_names_sha256:
-            diffs.append(
-                f"feature names (sha256 {got.feature_names_sha256[:12]}… ≠ "
-                f"{want['feature_names_sha256'][:12]}…)"
-            )
-        if diffs:
-            msg = (
-                f"{got.path} differs from the model card of {model}: {'; '.join(diffs)}; "
-                "recompute the features with the card's parameters"
-            )
-            raise ModelError(msg)
-    if table.names != card["features"]["names"]:
-        msg = f"{model}: feature names differ from the card's; recompute the features"
-        raise ModelError(msg)
-
-
-def predict_probs(
-    model_path: Path, sources: list[Path], *, captures: Path | None = None, relabel: bool = True
-) -> ProbTable:
-    """Probabilities of a model on feature tables (or a features folder / dataset).
-
-    A model trained ``--label-with KEY`` gets its labels rebuilt the same way (from the
-    captures' params) unless ``relabel`` is off (``--collapse`` scores terrain only).
-    """
-    from terrainctl.stages.train import load_sources
-    from terrainctl.stages.train import relabel as with_params
-
-    model, card = load_model(model_path)
-    extractors = [t["extractor"] for t in card["features"]["tables"]]
-    params = {t["extractor"]: t["params"] for t in card["features"]["tables"]}
-    table = load_sources(
-        sources, extractors=extractors, params=params, cache=model_path.parent / ".terrainctl-cache"
-    )
-    _check_card(card, table, model_path)
-    if card.get("label_with") and relabel:
-        cache = model_path.parent / ".terrainctl-cache"
-        table = with_params(table, card["label_with"], captures, sources[0], cache)
-    if (problem := find_nan(table)) is not None:
-        msg = f"{problem}; drop those samples or fix the extractor's input"
-        raise DatasetError(msg)
-    proba = np.asarray(model.predict_proba(table.X), dtype=np.float64)
-    classes = [str(c) for c in model.classes_]
-    if classes != card["classes"]:
-        msg = (
-            f"{model_path}: the model's classes differ from its card's; they do not belong together"
-        )
-        raise ModelError(msg)
-    keys = {k: table.keys[k] for k in KEY_COLUMNS}
-    provenance = {"model": str(model_path), "model_name": card["model"]}
-    return ProbTable(proba, classes, keys, table.name, provenance, str(model_path))
-
-
-def select_split(probs: ProbTable, split: str) -> tuple[ProbTable, str]:
-    splits = probs.keys.get("split")
-    if split == "auto":
-        split = "test" if splits is not None and (splits == "test").any() else "all"
-    if split == "all":
-        return probs, split
-    if splits is None or not (splits == split).any():
-        present = sorted({str(s) for s in splits}) if splits is not None else []
-        shown = ", ".join(present) or "none"
-        msg = f"--split {split}: no such samples (splits present: {shown}; or --split all)"
-        raise ConfigError(msg)
-    rows = splits == split
-    keys = {k: v[rows] for k, v in probs.keys.items()}
-    return ProbTable(
-        probs.P[rows], probs.classes, keys, probs.source, probs.provenance, probs.path
-    ), split
-
-
-def evaluate(
-    sources: list[Path],
-    *,
-    split: str = "auto",
-    minimums: dict[str, float | None] | None = None,
-    baseline: Path | None = None,
-    max_drop: float = 0.0,
-    probs_out: Path | None = None,
-    plot: Path | None = None,
-    cycles: int = 1,
-    collapse: bool = False,
-    captures: Path | None = None,
-) -> Evaluation:
-    """Score a model (``MODEL.skops FEATURES...``) or a probability table (``PROBS``)."""
+def _probabilities(
+    sources: list[Path], captures: Path | None, collapse: bool
+) -> tuple[ProbTable, Path | None]:
+    """The probability table to score and the model that made it (None for ``PROBS``)."""
     if not sources:
         msg = "give MODEL.skops FEATURES..., or one PROBS.parquet"
         raise ConfigError(msg)
-    if max_drop < 0:
-        msg = f"--max-drop {max_drop}: must be >= 0 (the largest drop allowed)"
-        raise ConfigError(msg)
-    model_path: Path | None = None
     if sources[0].suffix == ".skops":
         model_path = sources[0]
         if len(sources) < 2:
             msg = f"{model_path}: give the feature table(s) to evaluate it on after the model"
             raise ConfigError(msg)
         probs = predict_probs(model_path, sources[1:], captures=captures, relabel=not collapse)
-    elif len(sources) == 1:
-        probs = read_probs(sources[0])
-    else:
-        msg = "several probability tables: combine them with `terrainctl fuse` first"
-        raise ConfigError(msg)
-    probs, chosen = select_split(probs, split)
-    probs, left_out = _leave_out_dropped(probs, model_path)
-    if collapse:
-        probs = collapse_classes(probs)
-    cycles_left = 0
-    if cycles > 1:
-        probs, cycles_left = multi_cycle(probs, cycles)
-    n_in_sample = _in_sample(probs, model_path)
+        return probs, model_path
+    if len(sources) == 1:
+        return read_probs(sources[0]), None
+    msg = "several probability tables: combine them with `terrainctl fuse` first"
+    raise ConfigError(msg)
+
+
+def _checked_labels(probs: ProbTable) -> np.ndarray[Any, Any]:
+    """The true labels, each one of the classifier's classes."""
     labels = probs.labels()
     if labels is None:
         msg = f"{probs.path}: samples without a label cannot be scored (label them in the manifest)"
@@ -167,42 +136,94 @@ def evaluate(
             f"({', '.join(probs.classes)})"
         )
         raise DatasetError(msg)
+    return labels
+
+
+def _report(
+    probs: ProbTable, model_path: Path | None, split: str, cycles: int, cycles_left: int,
+    left_out: dict[str, int],
+) -> Report:  # fmt: skip
+    """The scores of the probabilities' argmax against the labels, and where they came from."""
+    n_in_sample = _in_sample(probs, model_path)
+    labels = _checked_labels(probs)
     predicted = np.asarray(probs.classes, dtype=object)[np.argmax(probs.P, axis=1)]
-    scores = score(labels, predicted, probs.classes)
     index = {c: i for i, c in enumerate(probs.classes)}
     y = np.array([index[label] for label in labels], dtype=np.intp)
-    report: dict[str, Any] = {
-        "terrainctl_version": __version__,
-        "source": probs.source,
-        "model": str(model_path) if model_path else probs.provenance.get("model"),
-        "split": chosen,
-        **scores,
-        "ece": expected_calibration_error(probs.P, y),
-        "pairing": probs.provenance.get("pairing"),
-        "cycles": cycles,
-        "cycles_dropped": cycles_left,
-        "dropped_classes": left_out,
-        "in_sample": None if n_in_sample is None else n_in_sample > 0,
-        "n_in_sample": n_in_sample,
-    }
-    failures = _gate(report, minimums or {})
-    report["baseline"] = None
+    return Report(
+        terrainctl_version=__version__,
+        source=probs.source,
+        model=str(model_path) if model_path else probs.provenance.get("model"),
+        split=split,
+        scores=Scores(**score(labels, predicted, probs.classes)),
+        ece=expected_calibration_error(probs.P, y),
+        pairing=probs.provenance.get("pairing"),
+        cycles=cycles,
+        cycles_dropped=cycles_left,
+        dropped_classes=left_out,
+        in_sample=None if n_in_sample is None else n_in_sample > 0,
+        n_in_sample=n_in_sample,
+    )
+
+
+def _gate(
+    report: Report, minimums: dict[str, float | None], baseline: Path | None, max_drop: float
+) -> None:
+    """Check the ``--min-*`` thresholds and the baseline; their failures into ``report``."""
+    scores = asdict(report.scores)
+    for metric in GATED:
+        minimum = minimums.get(metric)
+        if minimum is not None:
+            value = float(scores[metric])
+            report.gates.append(Gate(metric, minimum, value, value >= minimum))
+    report.failures = check_gates(scores, minimums)
     if baseline is not None:
         before = _read_report(baseline)
-        changes, dropped = compare_baseline(report, before, max_drop)
-        report["baseline"] = {"path": str(baseline), "max_drop": max_drop, "changes": changes}
-        failures += dropped
-    report["passed"] = not failures
-    report["failures"] = failures
-    validate(report, "report", Path("evaluate --json"))
-    if probs_out is not None:
-        write_probs(probs, probs_out)
+        changes, dropped = compare_baseline(scores, before, max_drop)
+        report.baseline = BaselineComparison(str(baseline), max_drop, changes)
+        report.failures += dropped
+
+
+def evaluate(
+    sources: list[Path],
+    *,
+    split: str = "auto",
+    minimums: dict[str, float | None] | None = None,
+    baseline: Path | None = None,
+    max_drop: float = 0.0,
+    output: Path | None = None,
+    plot: Path | None = None,
+    cycles: int = 1,
+    collapse: bool = False,
+    captures: Path | None = None,
+) -> Evaluation:
+    """Score a model (``MODEL.skops FEATURES...``) or a probability table (``PROBS``).
+
+    ``output`` receives the probability table scored (after ``split``, ``collapse`` and
+    ``cycles``: one row per decision); ``cycles`` > 1 makes one decision per that many
+    consecutive samples of a recording (:func:`multi_cycle`).
+    """
+    if max_drop < 0:
+        msg = f"--max-drop {max_drop}: must be >= 0 (the largest drop allowed)"
+        raise ConfigError(msg)
+    probs, model_path = _probabilities(sources, captures, collapse)
+    probs, chosen = select_split(probs, split)
+    probs, left_out = _leave_out_dropped(probs, model_path)
+    if collapse:
+        probs = collapse_classes(probs)
+    cycles_left = 0
+    if cycles != 1:
+        probs, cycles_left = multi_cycle(probs, cycles)
+    report = _report(probs, model_path, chosen, cycles, cycles_left, left_out)
+    _gate(report, minimums or {}, baseline, max_drop)
+    validate(report.to_json(), "report", Path("evaluate --json"))
+    if output is not None:
+        write_probs(probs, output)
     if plot is not None:
         from terrainctl.io.plots import confusion_png
 
-        title = f"{probs.source} · {chosen} · accuracy {report['accuracy']:.3f}"
-        confusion_png(report["confusion"], probs.classes, plot, title)
-    return Evaluation(report, probs, failures)
+        title = f"{probs.source} · {chosen} · accuracy {report.scores.accuracy:.3f}"
+        confusion_png(report.scores.confusion, probs.classes, plot, title)
+    return Evaluation(report, probs)
 
 
 def _leave_out_dropped(probs: ProbTable, model: Path | None) -> tuple[ProbTable, dict[str, int]]:
@@ -215,11 +236,7 @@ def _leave_out_dropped(probs: ProbTable, model: Path | None) -> tuple[ProbTable,
     out = {c: int((labels == c).sum()) for c in sorted(dropped) if (labels == c).any()}
     if not out:
         return probs, {}
-    rows = ~np.isin(labels.astype(str), list(out))
-    keys = {k: v[rows] for k, v in probs.keys.items()}
-    return ProbTable(
-        probs.P[rows], probs.classes, keys, probs.source, probs.provenance, probs.path
-    ), out
+    return take_rows(probs, ~np.isin(labels.astype(str), list(out))), out
 
 
 def _in_sample(probs: ProbTable, model: Path | None) -> int | None:
@@ -245,16 +262,17 @@ def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:
 
     if "recording_id" not in probs.keys or "t_start_ns" not in probs.keys:
         msg = (
-            f"{probs.path}: --cycles needs recording_id and t_start_ns to find consecutive samples"
+            f"{probs.path}: --decision-cycles needs recording_id and t_start_ns to find "
+            "consecutive samples"
         )
         raise DatasetError(msg)
     windows, left = consecutive_windows(probs.keys["recording_id"], probs.keys["t_start_ns"], k)
     if len(windows) == 0:
-        msg = f"--cycles {k}: no recording has {k} consecutive samples in this split"
-        raise ConfigError(msg)
+        msg = f"no recording has {k} consecutive samples in this split"
+        raise InvalidValueError(msg, name="window", value=k, subject="window size")
     labels = probs.keys.get("label")
     if labels is not None and any(len(set(labels[w].tolist())) > 1 for w in windows):
-        msg = f"--cycles {k}: a window spans two labels within one recording"
+        msg = f"--decision-cycles {k}: a window spans two labels within one recording"
         raise DatasetError(msg)
     fused = combine(np.transpose(probs.P[windows], (1, 0, 2)), "product")
     keys = {name: values[windows[:, 0]] for name, values in probs.keys.items()}
@@ -279,19 +297,6 @@ def collapse_classes(probs: ProbTable) -> ProbTable:
     return ProbTable(
         P, merged, keys, probs.source, probs.provenance | {"collapsed": True}, probs.path
     )
-
-
-def _gate(report: dict[str, Any], minimums: dict[str, float | None]) -> list[str]:
-    gates = []
-    for metric in GATED:
-        minimum = minimums.get(metric)
-        if minimum is not None:
-            value = float(report[metric])
-            gates.append(
-                {"metric": metric, "minimum": minimum, "value": value, "passed": value >= minimum}
-            )
-    report["gates"] = gates
-    return check_gates(report, minimums)
 
 
 def _read_report(path: Path) -> dict[str, Any]:

@@ -12,7 +12,7 @@ report), ``stages`` the data-acquisition scenario of seed 000 §4.3.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from terrainctl.core.fusion import (
 from terrainctl.core.metrics import score
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
-from terrainctl.stages.evaluate import select_split
+from terrainctl.stages._inputs import select_split
 
 ALIGNS = ("key", "nearest", "by-label")
 LEARNED = ("stacking",)
@@ -57,8 +57,70 @@ class Paired:
 
 
 @dataclass
+class RuleScores:
+    """Scores of one fused decision against the labels."""
+
+    accuracy: float
+    macro_precision: float
+    macro_recall: float
+
+
+@dataclass
+class SubsetScores:
+    """One modality subset: every rule's scores (``single`` for one modality), the best."""
+
+    modalities: list[str]
+    rules: dict[str, RuleScores]
+    best: str
+
+
+@dataclass
+class StageScores:
+    """One acquisition stage (``--stage``): its modalities and its best rule's scores."""
+
+    modalities: list[str]
+    best: str
+    scores: RuleScores
+
+    def to_json(self) -> dict[str, Any]:
+        return {"modalities": self.modalities, "best": self.best} | asdict(self.scores)
+
+
+@dataclass
+class CalibrationChange:
+    """One modality's expected calibration error before and after recalibration."""
+
+    before: float
+    after: float
+
+
+@dataclass
+class Stacking:
+    """How the learned combiner was scored, or why it was not (``skipped``)."""
+
+    combiner: str = ""
+    protocol: str = ""
+    n_folds: int = 0
+    skipped: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        if self.skipped is not None:
+            return {"skipped": self.skipped}
+        return {"combiner": self.combiner, "protocol": self.protocol, "n_folds": self.n_folds}
+
+
+@dataclass
+class Written:
+    """The fused probability table written (``-o``) and the rule that made it."""
+
+    rule: str
+    path: str
+
+
+@dataclass
 class FuseResult:
-    """Scores per rule (all modalities), per subset, per stage, and what was written."""
+    """Scores per rule (all modalities), per subset, per stage, and what was written;
+    :meth:`to_json` is ``fuse --json``."""
 
     names: list[str]
     classes: list[str]
@@ -66,13 +128,19 @@ class FuseResult:
     split: str
     n_samples: int
     unpaired: dict[str, int]
-    rules: dict[str, dict[str, float]]
-    subsets: list[dict[str, Any]] = field(default_factory=list)
-    stages: list[dict[str, Any]] = field(default_factory=list)
-    calibration: dict[str, dict[str, float]] | None = None
-    stacking: dict[str, Any] | None = None
-    written: dict[str, str] | None = None
+    rules: dict[str, RuleScores]
+    subsets: list[SubsetScores] = field(default_factory=list)
+    stages: list[StageScores] = field(default_factory=list)
+    calibration: dict[str, CalibrationChange] | None = None
+    stacking: Stacking | None = None
+    written: Written | None = None
     flags: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        doc = asdict(self)
+        doc["stages"] = [s.to_json() for s in self.stages]
+        doc["stacking"] = None if self.stacking is None else self.stacking.to_json()
+        return doc
 
 
 def _names(tables: list[ProbTable]) -> list[str]:
@@ -174,29 +242,23 @@ def _groups(table: ProbTable) -> NDArray[Any]:
     return np.arange(len(table))
 
 
-def _scores(paired: Paired, members: list[int], rule: str) -> dict[str, float]:
+def _scores(paired: Paired, members: list[int], rule: str) -> RuleScores:
     fused = paired.P[members[0]] if len(members) == 1 else combine(paired.P[members], rule)
     return _scored(paired, fused)
 
 
-def _scored(paired: Paired, fused: NDArray[np.float64]) -> dict[str, float]:
+def _scored(paired: Paired, fused: NDArray[np.float64]) -> RuleScores:
     predicted = np.asarray(paired.classes, dtype=object)[decide(fused)]
     s = score(paired.labels, predicted, paired.classes)
-    return {
-        "accuracy": s["accuracy"],
-        "macro_precision": s["macro_precision"],
-        "macro_recall": s["macro_recall"],
-    }
+    return RuleScores(s["accuracy"], s["macro_precision"], s["macro_recall"])
 
 
-def _best(rules: dict[str, dict[str, float]]) -> str:
+def _best(rules: dict[str, RuleScores]) -> str:
     """The rule with the highest accuracy; ties go to the earlier rule of ALL_RULES."""
-    return max(rules, key=lambda r: (rules[r]["accuracy"], -ALL_RULES.index(r)))
+    return max(rules, key=lambda r: (rules[r].accuracy, -ALL_RULES.index(r)))
 
 
-def stack(
-    paired: Paired, *, folds: int = 5, seed: int = 0
-) -> tuple[NDArray[np.float64], dict[str, Any]]:
+def stack(paired: Paired, *, folds: int = 5, seed: int = 0) -> tuple[NDArray[np.float64], Stacking]:
     """Out-of-fold stacked probabilities (m, k): logistic regression over the R tables'
     log-probabilities (m, R·k), each sample predicted by a combiner fit on other folds.
 
@@ -217,9 +279,7 @@ def stack(
         model = LogisticRegression(max_iter=5000, random_state=seed).fit(x[train], y[train])
         columns = np.array([paired.classes.index(str(c)) for c in model.classes_], dtype=np.intp)
         fused[np.ix_(test, columns)] = model.predict_proba(x[test])
-    info = {"combiner": "logistic regression over log-probabilities", "protocol": protocol,
-            "n_folds": len(splits)}  # fmt: skip
-    return fused, info
+    return fused, Stacking("logistic regression over log-probabilities", protocol, len(splits))
 
 
 def _parse_stages(stages: list[str], names: list[str]) -> list[list[int]]:
@@ -236,6 +296,86 @@ def _parse_stages(stages: list[str], names: list[str]) -> list[list[int]]:
             members.append(names.index(name.strip()))
         out.append(list(dict.fromkeys(members)))
     return out
+
+
+def _read_tables(paths: list[Path], split: str) -> tuple[list[ProbTable], str]:
+    """The probability tables cut to one split for all (``auto``: test when each has it)."""
+    raw = [read_probs(path) for path in paths]
+    if split == "auto":
+        has_test = all(
+            t.keys.get("split") is not None and (t.keys["split"] == "test").any() for t in raw
+        )
+        split = "test" if has_test else "all"
+    return [select_split(t, split)[0] for t in raw], split
+
+
+def _score_rules(
+    paired: Paired, rule: str, seed: int
+) -> tuple[dict[str, RuleScores], NDArray[np.float64] | None, Stacking | None]:
+    """Every asked rule scored on all modalities; stacking's out-of-fold probabilities."""
+    everyone = list(range(len(paired.names)))
+    fixed = RULES if rule == "all" else tuple(r for r in (rule,) if r in RULES)
+    rules = {r: _scores(paired, everyone, r) for r in fixed}
+    if rule not in ("all", "stacking"):
+        return rules, None, None
+    try:
+        stacked, stacking = stack(paired, seed=seed)
+    except ConfigError as err:
+        if rule == "stacking":
+            msg = f"--rule stacking cannot be cross-validated here: {err}"
+            raise ConfigError(msg) from None
+        return rules, None, Stacking(skipped=str(err))  # too few samples: the fixed rules only
+    rules["stacking"] = _scored(paired, stacked)
+    return rules, stacked, stacking
+
+
+def _by_rule(paired: Paired, members: list[int]) -> tuple[dict[str, RuleScores], str]:
+    """Every fixed rule over ``members`` (``single`` for one) and the best of them."""
+    if len(members) == 1:
+        return {"single": _scores(paired, members, "single")}, "single"
+    by_rule = {r: _scores(paired, members, r) for r in RULES}
+    return by_rule, _best(by_rule)
+
+
+def _subsets(paired: Paired) -> list[SubsetScores]:
+    out = []
+    for members in modality_subsets(paired.names):
+        by_rule, best = _by_rule(paired, [paired.names.index(m) for m in members])
+        out.append(SubsetScores(list(members), by_rule, best))
+    return out
+
+
+def _stages(paired: Paired, stages: list[str]) -> list[StageScores]:
+    out = []
+    for stage in _parse_stages(stages, paired.names):
+        by_rule, best = _by_rule(paired, stage)
+        out.append(StageScores([paired.names[m] for m in stage], best, by_rule[best]))
+    return out
+
+
+def _write(
+    output: Path,
+    paired: Paired,
+    result: FuseResult,
+    rule: str,
+    stacked: NDArray[np.float64] | None,
+    paths: list[Path],
+    calibrate: str | None,
+) -> Written:
+    """The fused probability table of ``rule`` (``all``: the best) → ``output``."""
+    written = rule if rule != "all" else _best(result.rules)
+    fused = stacked if written == "stacking" and stacked is not None else combine(paired.P, written)
+    provenance = {
+        "rule": written,
+        "pairing": result.pairing,
+        "inputs": [str(p) for p in paths],
+        "calibrate": calibrate,
+        "flags": result.flags,
+    }
+    source = "+".join(paired.names)
+    write_probs(ProbTable(fused, paired.classes, paired.keys, source, provenance, str(output)),
+                output)  # fmt: skip
+    return Written(written, str(output))
 
 
 def fuse(
@@ -255,86 +395,25 @@ def fuse(
     if rule != "all" and rule not in ALL_RULES:
         msg = f"--rule {rule!r}: unknown (use {', '.join(ALL_RULES)} or all)"
         raise ConfigError(msg)
-    raw = [read_probs(path) for path in paths]
-    if split == "auto":
-        # one choice for every table: test when each has test samples
-        has_test = all(
-            t.keys.get("split") is not None and (t.keys["split"] == "test").any() for t in raw
-        )
-        split = "test" if has_test else "all"
-    tables = [select_split(t, split)[0] for t in raw]
-    chosen = split
+    tables, chosen = _read_tables(paths, split)
     paired = pair(tables, align, tolerance_s)
-    calibration = None
-    if calibrate is not None:
-        calibration = _calibrate(paired, calibrate, seed)
-    everyone = list(range(len(paired.names)))
-    fixed = RULES if rule == "all" else tuple(r for r in (rule,) if r in RULES)
-    rules = {r: _scores(paired, everyone, r) for r in fixed}
-    stacked, stacking = None, None
-    if rule in ("all", "stacking"):
-        try:
-            stacked, stacking = stack(paired, seed=seed)
-        except ConfigError as err:
-            if rule == "stacking":
-                msg = f"--rule stacking cannot be cross-validated here: {err}"
-                raise ConfigError(msg) from None
-            stacking = {"skipped": str(err)}  # too few samples: the fixed rules only
-        else:
-            rules["stacking"] = _scored(paired, stacked)
+    calibration = _calibrate(paired, calibrate, seed) if calibrate is not None else None
+    rules, stacked, stacking = _score_rules(paired, rule, seed)
     result = FuseResult(
-        paired.names,
-        paired.classes,
-        align,
-        chosen,
-        int(paired.P.shape[1]),
-        paired.unpaired,
-        rules,
-        calibration=calibration,
-        stacking=stacking,
-    )
+        paired.names, paired.classes, align, chosen, int(paired.P.shape[1]), paired.unpaired,
+        rules, calibration=calibration, stacking=stacking,
+    )  # fmt: skip
     if align == "by-label":
         result.flags.append(BY_LABEL_FLAG)
     if subsets:
-        for members in modality_subsets(paired.names):
-            idx = [paired.names.index(m) for m in members]
-            by_rule = {r: _scores(paired, idx, r) for r in (RULES if len(idx) > 1 else ("single",))}
-            result.subsets.append(
-                {
-                    "modalities": list(members),
-                    "rules": by_rule,
-                    "best": _best(by_rule) if len(idx) > 1 else "single",
-                }
-            )
-    for stage in _parse_stages(stages or [], paired.names):
-        by_rule = {r: _scores(paired, stage, r) for r in (RULES if len(stage) > 1 else ("single",))}
-        best = _best(by_rule) if len(stage) > 1 else "single"
-        result.stages.append(
-            {"modalities": [paired.names[m] for m in stage], "best": best, **by_rule[best]}
-        )
+        result.subsets = _subsets(paired)
+    result.stages = _stages(paired, stages or [])
     if output is not None:
-        written = rule if rule != "all" else _best(rules)
-        fused = (
-            stacked if written == "stacking" and stacked is not None else combine(paired.P, written)
-        )
-        provenance = {
-            "rule": written,
-            "pairing": align,
-            "inputs": [str(p) for p in paths],
-            "calibrate": calibrate,
-            "flags": result.flags,
-        }
-        write_probs(
-            ProbTable(
-                fused, paired.classes, paired.keys, "+".join(paired.names), provenance, str(output)
-            ),
-            output,
-        )
-        result.written = {"rule": written, "path": str(output)}
+        result.written = _write(output, paired, result, rule, stacked, paths, calibrate)
     return result
 
 
-def _calibrate(paired: Paired, method: str, seed: int) -> dict[str, dict[str, float]]:
+def _calibrate(paired: Paired, method: str, seed: int) -> dict[str, CalibrationChange]:
     """Recalibrate each modality cross-fitted by group; ECE before and after."""
     from terrainctl.core.calibration import calibrate_cross_fitted, expected_calibration_error
 
@@ -346,5 +425,5 @@ def _calibrate(paired: Paired, method: str, seed: int) -> dict[str, dict[str, fl
         paired.P[r] = calibrate_cross_fitted(
             paired.P[r], y, paired.groups[r], method=method, seed=seed
         )
-        report[name] = {"before": before, "after": expected_calibration_error(paired.P[r], y)}
+        report[name] = CalibrationChange(before, expected_calibration_error(paired.P[r], y))
     return report
