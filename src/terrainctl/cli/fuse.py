@@ -19,54 +19,59 @@ if TYPE_CHECKING:
 FUSE_FLAGS: Flags = {"method": ("--calibrate", "")}
 
 
+# the options of `fuse`
+_FuseProbs = Annotated[list[Path], typer.Argument(help="Probability tables, one per classifier.")]
+_FuseRule = Annotated[
+    str,
+    typer.Option(
+        "--rule",
+        help="min, max, median, product (log space), sum, mean, stacking (learned), or all.",
+    ),
+]
+_FuseAlign = Annotated[
+    str,
+    typer.Option("--align", help="key (sample_id), nearest (time, same recording) or by-label."),
+]
+_FuseTolerance = Annotated[
+    float,
+    typer.Option("--tolerance", help="Seconds allowed between paired samples (--align nearest)."),
+]
+_FuseSplit = Annotated[str, typer.Option("--split", help="Split to fuse: a name, all, or auto.")]
+_FuseSubsets = Annotated[bool, typer.Option("--subsets", help="Score every modality subset.")]
+_FuseStage = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--stage", help="Acquisition stage: A,B then +C adds C (repeatable; seed 000 §4.3)."
+    ),
+]
+_FuseCalibrate = Annotated[
+    str | None, typer.Option("--calibrate", help="sigmoid or isotonic, cross-fitted by group.")
+]
+_FuseSeed = Annotated[
+    int, typer.Option("--seed", help="Random seed for calibration / stacking folds.")
+]
+_FuseOutput = Annotated[
+    Path | None,
+    typer.Option("-o", "--output", help=OUTPUT_HELP.format("Fused probability table")),
+]
+_FusePlot = Annotated[Path | None, typer.Option("--plot", help="Bar chart of the rules (PNG).")]
+_FuseAsJson = Annotated[bool, typer.Option("--json", help=JSON_HELP.format("result"))]
+
+
 @app.command()
 def fuse(
-    probs: Annotated[list[Path], typer.Argument(help="Probability tables, one per classifier.")],
-    rule: Annotated[
-        str,
-        typer.Option(
-            "--rule",
-            help="min, max, median, product (log space), sum, mean, stacking (learned), or all.",
-        ),
-    ] = "product",
-    align: Annotated[
-        str,
-        typer.Option(
-            "--align", help="key (sample_id), nearest (time, same recording) or by-label."
-        ),
-    ] = "key",
-    tolerance: Annotated[
-        float,
-        typer.Option(
-            "--tolerance", help="Seconds allowed between paired samples (--align nearest)."
-        ),
-    ] = 0.0,
-    split: Annotated[
-        str, typer.Option("--split", help="Split to fuse: a name, all, or auto.")
-    ] = "auto",
-    subsets: Annotated[
-        bool, typer.Option("--subsets", help="Score every modality subset.")
-    ] = False,
-    stage: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--stage", help="Acquisition stage: A,B then +C adds C (repeatable; seed 000 §4.3)."
-        ),
-    ] = None,
-    calibrate: Annotated[
-        str | None, typer.Option("--calibrate", help="sigmoid or isotonic, cross-fitted by group.")
-    ] = None,
-    seed: Annotated[
-        int, typer.Option("--seed", help="Random seed for calibration / stacking folds.")
-    ] = 0,
-    output: Annotated[
-        Path | None,
-        typer.Option("-o", "--output", help=OUTPUT_HELP.format("Fused probability table")),
-    ] = None,
-    plot: Annotated[
-        Path | None, typer.Option("--plot", help="Bar chart of the rules (PNG).")
-    ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help=JSON_HELP.format("result"))] = False,
+    probs: _FuseProbs,
+    rule: _FuseRule = "product",
+    align: _FuseAlign = "key",
+    tolerance: _FuseTolerance = 0.0,
+    split: _FuseSplit = "auto",
+    subsets: _FuseSubsets = False,
+    stage: _FuseStage = None,
+    calibrate: _FuseCalibrate = None,
+    seed: _FuseSeed = 0,
+    output: _FuseOutput = None,
+    plot: _FusePlot = None,
+    as_json: _FuseAsJson = False,
 ) -> None:
     """Combine classifiers' probabilities by Kittler's rules (seed 000 Eqs. 5–8, Tables 2–4)."""
     from terrainctl.stages.fuse import fuse as run_fuse

@@ -80,112 +80,130 @@ def parse_grid(values: list[str] | None) -> dict[str, list[Any]] | None:
     return grid
 
 
+# the options of `train`
+_TrainSources = Annotated[
+    list[Path],
+    typer.Argument(
+        help="Feature table(s) (joined on sample_id), a features folder, captures or a raw dataset."
+    ),
+]
+_TrainOutput = Annotated[
+    Path, typer.Option("-o", "--output", help=OUTPUT_HELP.format("Model file (.skops)"))
+]
+_TrainModel = Annotated[
+    str,
+    typer.Option(
+        "--model", help="Model name (see README), or auto: the best of a grouped-CV portfolio."
+    ),
+]
+_TrainExtractor = Annotated[
+    list[str] | None,
+    typer.Option("--extractor", help="Table of a features folder / extractor to run on a dataset."),
+]
+_TrainGrid = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--grid", help="NAME=V1,V2 overriding the default grid (repeatable); none: no search."
+    ),
+]
+_TrainCv = Annotated[
+    str,
+    typer.Option("--cv", help="grouped (by run/recording), stratified (window level) or split."),
+]
+_TrainFolds = Annotated[int, typer.Option("--folds", help="Cross-validation folds.")]
+_TrainScaler = Annotated[str, typer.Option("--scaler", help="minmax ([0, 1]) or standard.")]
+_TrainSeed = Annotated[
+    int, typer.Option("--seed", help="Random seed (same seed → same model bytes).")
+]
+_TrainLeakageAudit = Annotated[
+    bool,
+    typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
+]
+_TrainJobs = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs",
+        help=JOBS_HELP,
+        show_default=False,
+    ),
+]
+_TrainSearch = Annotated[
+    str,
+    typer.Option(
+        "--search", help="fast (coarse-to-fine over the grid) or full (every grid point)."
+    ),
+]
+_TrainOofProbs = Annotated[
+    Path | None,
+    typer.Option(
+        "--oof-probs", help="Write the chosen model's out-of-fold probabilities (for fuse)."
+    ),
+]
+_TrainDropSmallClasses = Annotated[
+    bool,
+    typer.Option(
+        "--drop-small-classes",
+        help="Leave out classes with one group (run), which grouped CV cannot score.",
+    ),
+]
+_TrainScheduler = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Fit the folds on Dask (joblib's dask backend): tcp://HOST:PORT or local:N "
+        "\\[env: TERRAINCTL_SCHEDULER].",
+    ),
+]
+_TrainRepeat = Annotated[
+    int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
+]
+_TrainTestSize = Annotated[float, typer.Option("--test-size", help="Test share of --repeat.")]
+_TrainRepeatCycles = Annotated[
+    int,
+    typer.Option(
+        "--repeat-cycles",
+        help="--repeat also scores one decision per k consecutive test samples (product).",
+    ),
+]
+_TrainCycles = Annotated[
+    int | None,
+    typer.Option("--cycles", hidden=True, help="Old name of --repeat-cycles."),
+]
+_TrainLabelWith = Annotated[
+    str | None,
+    typer.Option("--label-with", help="Manifest param joined to the label, e.g. gait."),
+]
+_TrainCaptures = Annotated[
+    Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
+]
+_TrainAsJson = Annotated[bool, typer.Option("--json", help=JSON_HELP.format("model card"))]
+
+
 @app.command()
 def train(
-    sources: Annotated[
-        list[Path],
-        typer.Argument(
-            help="Feature table(s) (joined on sample_id), a features folder, "
-            "captures or a raw dataset."
-        ),
-    ],
-    output: Annotated[
-        Path, typer.Option("-o", "--output", help=OUTPUT_HELP.format("Model file (.skops)"))
-    ],
-    model: Annotated[
-        str,
-        typer.Option(
-            "--model", help="Model name (see README), or auto: the best of a grouped-CV portfolio."
-        ),
-    ] = "svm-rbf",
-    extractor: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--extractor", help="Table of a features folder / extractor to run on a dataset."
-        ),
-    ] = None,
-    grid: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--grid", help="NAME=V1,V2 overriding the default grid (repeatable); none: no search."
-        ),
-    ] = None,
-    cv: Annotated[
-        str,
-        typer.Option(
-            "--cv", help="grouped (by run/recording), stratified (window level) or split."
-        ),
-    ] = "grouped",
-    folds: Annotated[int, typer.Option("--folds", help="Cross-validation folds.")] = 5,
-    scaler: Annotated[
-        str, typer.Option("--scaler", help="minmax ([0, 1]) or standard.")
-    ] = "minmax",
-    seed: Annotated[
-        int, typer.Option("--seed", help="Random seed (same seed → same model bytes).")
-    ] = 0,
-    leakage_audit: Annotated[
-        bool,
-        typer.Option("--leakage-audit", help="Also score stratified folds; report the difference."),
-    ] = False,
-    jobs: Annotated[
-        int | None,
-        typer.Option(
-            "--jobs",
-            help=JOBS_HELP,
-            show_default=False,
-        ),
-    ] = None,
-    search: Annotated[
-        str,
-        typer.Option(
-            "--search", help="fast (coarse-to-fine over the grid) or full (every grid point)."
-        ),
-    ] = "fast",
-    oof_probs: Annotated[
-        Path | None,
-        typer.Option(
-            "--oof-probs", help="Write the chosen model's out-of-fold probabilities (for fuse)."
-        ),
-    ] = None,
-    drop_small_classes: Annotated[
-        bool,
-        typer.Option(
-            "--drop-small-classes",
-            help="Leave out classes with one group (run), which grouped CV cannot score.",
-        ),
-    ] = False,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Fit the folds on Dask (joblib's dask backend): tcp://HOST:PORT or local:N "
-            "[env: TERRAINCTL_SCHEDULER].",
-        ),
-    ] = None,
-    repeat: Annotated[
-        int, typer.Option("--repeat", help="Also score N random train/test splits (seed 001: 50).")
-    ] = 0,
-    test_size: Annotated[float, typer.Option("--test-size", help="Test share of --repeat.")] = 0.5,
-    repeat_cycles: Annotated[
-        int,
-        typer.Option(
-            "--repeat-cycles",
-            help="--repeat also scores one decision per k consecutive test samples (product).",
-        ),
-    ] = 1,
-    cycles: Annotated[
-        int | None,
-        typer.Option("--cycles", hidden=True, help="Old name of --repeat-cycles."),
-    ] = None,
-    label_with: Annotated[
-        str | None,
-        typer.Option("--label-with", help="Manifest param joined to the label, e.g. gait."),
-    ] = None,
-    captures: Annotated[
-        Path | None, typer.Option("--captures", help="Captures holding the --label-with params.")
-    ] = None,
+    sources: _TrainSources,
+    output: _TrainOutput,
+    model: _TrainModel = "svm-rbf",
+    extractor: _TrainExtractor = None,
+    grid: _TrainGrid = None,
+    cv: _TrainCv = "grouped",
+    folds: _TrainFolds = 5,
+    scaler: _TrainScaler = "minmax",
+    seed: _TrainSeed = 0,
+    leakage_audit: _TrainLeakageAudit = False,
+    jobs: _TrainJobs = None,
+    search: _TrainSearch = "fast",
+    oof_probs: _TrainOofProbs = None,
+    drop_small_classes: _TrainDropSmallClasses = False,
+    scheduler: _TrainScheduler = None,
+    repeat: _TrainRepeat = 0,
+    test_size: _TrainTestSize = 0.5,
+    repeat_cycles: _TrainRepeatCycles = 1,
+    cycles: _TrainCycles = None,
+    label_with: _TrainLabelWith = None,
+    captures: _TrainCaptures = None,
     keep_going: KeepGoingRaw = False,
-    as_json: Annotated[bool, typer.Option("--json", help=JSON_HELP.format("model card"))] = False,
+    as_json: _TrainAsJson = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
 
@@ -397,67 +415,79 @@ def confusion_table(report: Report) -> Table:
     return table
 
 
+# the options of `evaluate`
+_EvaluateSources = Annotated[
+    list[Path],
+    typer.Argument(help="MODEL.skops FEATURES... (or a folder / dataset), or PROBS.parquet."),
+]
+_EvaluateSplit = Annotated[
+    str,
+    typer.Option("--split", help="Split to score: a split name, all, or auto (test if present)."),
+]
+_EvaluateMinAccuracy = Annotated[
+    float | None, typer.Option("--min-accuracy", help="Fail below this accuracy.")
+]
+_EvaluateMinPrecision = Annotated[
+    float | None, typer.Option("--min-precision", help="Fail below this macro precision.")
+]
+_EvaluateMinRecall = Annotated[
+    float | None, typer.Option("--min-recall", help="Fail below this macro recall.")
+]
+_EvaluateBaseline = Annotated[
+    Path | None,
+    typer.Option("--baseline", help="Earlier `evaluate --json` report to compare with."),
+]
+_EvaluateMaxDrop = Annotated[
+    float,
+    typer.Option("--max-drop", help="Largest allowed drop of any macro score vs --baseline."),
+]
+_EvaluateOutput = Annotated[
+    Path | None,
+    typer.Option("-o", "--output", help=OUTPUT_HELP.format("Probability table scored (for fuse)")),
+]
+_EvaluateProbsOut = Annotated[
+    Path | None, typer.Option("--probs-out", hidden=True, help="Old name of --output.")
+]
+_EvaluatePlot = Annotated[Path | None, typer.Option("--plot", help="Confusion-matrix heatmap PNG.")]
+_EvaluateDecisionCycles = Annotated[
+    int,
+    typer.Option(
+        "--decision-cycles",
+        help="One decision per k consecutive samples of a recording (product).",
+    ),
+]
+_EvaluateCycles = Annotated[
+    int | None,
+    typer.Option("--cycles", hidden=True, help="Old name of --decision-cycles."),
+]
+_EvaluateCollapse = Annotated[
+    bool, typer.Option("--collapse", help="Score label/param classes by label alone.")
+]
+_EvaluateCaptures = Annotated[
+    Path | None, typer.Option("--captures", help="Captures for a --label-with model.")
+]
+_EvaluateAsJson = Annotated[
+    bool, typer.Option("--json", help=JSON_HELP.format("report (schema report)"))
+]
+
+
 @app.command()
 def evaluate(
-    sources: Annotated[
-        list[Path],
-        typer.Argument(help="MODEL.skops FEATURES... (or a folder / dataset), or PROBS.parquet."),
-    ],
-    split: Annotated[
-        str,
-        typer.Option(
-            "--split", help="Split to score: a split name, all, or auto (test if present)."
-        ),
-    ] = "auto",
-    min_accuracy: Annotated[
-        float | None, typer.Option("--min-accuracy", help="Fail below this accuracy.")
-    ] = None,
-    min_precision: Annotated[
-        float | None, typer.Option("--min-precision", help="Fail below this macro precision.")
-    ] = None,
-    min_recall: Annotated[
-        float | None, typer.Option("--min-recall", help="Fail below this macro recall.")
-    ] = None,
-    baseline: Annotated[
-        Path | None,
-        typer.Option("--baseline", help="Earlier `evaluate --json` report to compare with."),
-    ] = None,
-    max_drop: Annotated[
-        float,
-        typer.Option("--max-drop", help="Largest allowed drop of any macro score vs --baseline."),
-    ] = 0.0,
-    output: Annotated[
-        Path | None,
-        typer.Option(
-            "-o", "--output", help=OUTPUT_HELP.format("Probability table scored (for fuse)")
-        ),
-    ] = None,
-    probs_out: Annotated[
-        Path | None, typer.Option("--probs-out", hidden=True, help="Old name of --output.")
-    ] = None,
-    plot: Annotated[
-        Path | None, typer.Option("--plot", help="Confusion-matrix heatmap PNG.")
-    ] = None,
-    decision_cycles: Annotated[
-        int,
-        typer.Option(
-            "--decision-cycles",
-            help="One decision per k consecutive samples of a recording (product).",
-        ),
-    ] = 1,
-    cycles: Annotated[
-        int | None,
-        typer.Option("--cycles", hidden=True, help="Old name of --decision-cycles."),
-    ] = None,
-    collapse: Annotated[
-        bool, typer.Option("--collapse", help="Score label/param classes by label alone.")
-    ] = False,
-    captures: Annotated[
-        Path | None, typer.Option("--captures", help="Captures for a --label-with model.")
-    ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help=JSON_HELP.format("report (schema report)"))
-    ] = False,
+    sources: _EvaluateSources,
+    split: _EvaluateSplit = "auto",
+    min_accuracy: _EvaluateMinAccuracy = None,
+    min_precision: _EvaluateMinPrecision = None,
+    min_recall: _EvaluateMinRecall = None,
+    baseline: _EvaluateBaseline = None,
+    max_drop: _EvaluateMaxDrop = 0.0,
+    output: _EvaluateOutput = None,
+    probs_out: _EvaluateProbsOut = None,
+    plot: _EvaluatePlot = None,
+    decision_cycles: _EvaluateDecisionCycles = 1,
+    cycles: _EvaluateCycles = None,
+    collapse: _EvaluateCollapse = False,
+    captures: _EvaluateCaptures = None,
+    as_json: _EvaluateAsJson = False,
 ) -> None:
     """Confusion matrix, precision / recall / F1 and quality gates; exit 5 when a gate fails.
 
