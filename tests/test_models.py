@@ -9,7 +9,7 @@ import pytest
 
 from terrainctl.core.model_selection import cv_splits, fit_model
 from terrainctl.core.models import MODELS, build_pipeline, resolve_grid
-from terrainctl.errors import ConfigError, InvalidValueError
+from terrainctl.errors import ConfigError
 
 from .learn_tables import CLASSES, FEATURES, make_samples
 
@@ -48,10 +48,10 @@ def test_grouped_folds_refuse_a_class_with_one_group() -> None:
     s = make_samples()
     groups = s.groups.copy()
     groups[s.labels == "sand"] = "one-run"  # every sand sample in one group
-    with pytest.raises(InvalidValueError, match=r"'sand' has 1$") as info:
+    with pytest.raises(ConfigError, match=r"'sand' has 1$") as info:
         cv_splits("grouped", s.labels.astype(str), groups, folds=3, seed=0)
-    # the core's words name no option: the CLI adds the flag and the fix (test_train_models)
-    assert "--" not in str(info.value) and info.value.name == "groups"
+    # the core's words name no option: the CLI adds the fix (test_train_models)
+    assert "--" not in str(info.value) and info.value.param == "grouped cross-validation"
 
 
 def test_unknown_protocol_is_a_config_error() -> None:
@@ -61,8 +61,7 @@ def test_unknown_protocol_is_a_config_error() -> None:
     assert str(info.value) == (
         "cross-validation protocol 'loo': unknown (use grouped or stratified)"
     )
-    flagged = info.value.for_option("--cv")  # type: ignore[attr-defined]
-    assert str(flagged) == "--cv 'loo': unknown (use grouped or stratified)"
+    assert str(info.value.spelt("--cv")) == "--cv 'loo': unknown (use grouped or stratified)"
 
 
 def test_resolve_grid_short_and_full_names() -> None:

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from terrainctl.core.fusion import consecutive_windows
-from terrainctl.errors import InvalidValueError
+from terrainctl.errors import ConfigError
 from terrainctl.io.probs import ProbTable
 from terrainctl.stages.evaluate import collapse_classes, multi_cycle
 
@@ -26,12 +26,10 @@ def test_consecutive_windows_stay_inside_a_recording_in_time_order() -> None:
     # r2 by time: rows 4 (1), 6 (2), 5 (3), 2 (5) → two windows
     assert windows.tolist() == [[1, 3], [4, 6], [5, 2]] and left == 1
     # the core says what is wrong with the value; the CLI names its option
-    with pytest.raises(InvalidValueError, match="^window size 0: must be at least 1$") as info:
+    with pytest.raises(ConfigError, match="^window size 0: must be at least 1$") as info:
         consecutive_windows(recordings, times, 0)
-    assert info.value.name == "window" and info.value.value == 0
-    assert (
-        str(info.value.for_option("--decision-cycles")) == "--decision-cycles 0: must be at least 1"
-    )
+    assert info.value.param == "window size"
+    assert str(info.value.spelt("--decision-cycles")) == "--decision-cycles 0: must be at least 1"
 
 
 def test_three_cycles_multiply_their_probabilities() -> None:
@@ -129,9 +127,7 @@ def test_train_repeat_and_label_with(tmp_path: Path) -> None:
         "evaluate", model, table, "--split", "all", "--collapse", "--cycles", "3", "--json"
     )
     assert code == 0 and old == stdout
-    assert message.strip() == (
-        "warning: --cycles is deprecated and will be removed; use --decision-cycles"
-    )
+    assert message.strip() == ("warning: evaluate --cycles is deprecated; use --decision-cycles")
     code, _, message = invoke("evaluate", model, table, "--decision-cycles", "0")
     assert (
         code == 2 and message == "--decision-cycles 0: give 1 or more (1: one decision per sample)"
@@ -151,9 +147,7 @@ def test_train_repeat_cycles_and_its_old_name(tmp_path: Path) -> None:
     assert new["repeats"]["cycles"] == 3 and new["repeats"]["total_cycles"] is not None
     code, stdout, message = invoke(*args, "--cycles", "3")
     assert code == 0
-    assert message.strip() == (
-        "warning: --cycles is deprecated and will be removed; use --repeat-cycles"
-    )
+    assert message.strip() == ("warning: train --cycles is deprecated; use --repeat-cycles")
     old = json.loads(stdout)
     new.pop("fit_time_s"), old.pop("fit_time_s")
     assert old == new

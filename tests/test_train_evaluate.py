@@ -365,7 +365,7 @@ def test_output_probs_score_identically(
     code, _, message = invoke("evaluate", trained.model, trained.features, "--probs-out", old)
     assert code == 0 and old.read_bytes() == probs.read_bytes()
     assert message.strip().splitlines() == [
-        "warning: --probs-out is deprecated and will be removed; use -o/--output"
+        "warning: evaluate --probs-out is deprecated; use -o/--output"
     ]
     assert "--probs-out" not in invoke("evaluate", "--help")[1]
 

@@ -12,55 +12,32 @@ class TerrainctlError(Exception):
 
     exit_code = 1
 
-    def __init__(self, *args: object) -> None:
+    def __init__(self, *args: object, param: str | None = None) -> None:
         if args and isinstance(args[0], str) and "\n" in args[0]:
             lines = (part.strip() for part in args[0].splitlines())
             args = (" ".join(part for part in lines if part), *args[1:])
         super().__init__(*args)
+        # the input at fault as the library names it; the message starts with these words
+        self.param = param
+
+    def spelt(self, option: str) -> TerrainctlError:
+        """The same error with its leading ``param`` words spelt as the front end's
+        ``option`` (``window 4: ...`` → ``--window 4: ...``); unchanged without a param."""
+        import copy
+
+        text = str(self)
+        if self.param is None or not text.startswith(self.param):
+            return self
+        renamed = copy.copy(self)
+        renamed.args = (option + text[len(self.param) :], *self.args[1:])
+        renamed.param = None
+        return renamed
 
 
 class ConfigError(TerrainctlError):
     """A manifest, ``terrainctl.toml`` or command-line option is invalid."""
 
     exit_code = 2
-
-
-class InvalidValueError(ConfigError):
-    """A value given to a core function is invalid, said in the core's words.
-
-    ``name`` says what is at fault in the core's terms (``protocol``, ``groups``,
-    ``samples``, ``model``, ``fit``, ``scaler``, ``search``, ``grid``, ``audit``,
-    ``repeats``, ``test_size``, ``repeat_split``, ``window``, ``method``), ``value`` the
-    value given and ``reason`` what is wrong with it. The message is
-    ``<subject> <value>: <reason>`` (or the reason alone when it already names the value);
-    the layer that knows which option carried the value re-raises it with
-    :meth:`for_option`, which names the flag and adds the fix.
-    """
-
-    def __init__(
-        self,
-        reason: str,
-        *,
-        name: str,
-        value: object = None,
-        subject: str = "",
-        shown: str | None = None,
-    ) -> None:
-        self.reason = reason
-        self.name = name
-        self.value = value
-        if shown is None:
-            shown = repr(value) if isinstance(value, str) else str(value)
-        self.shown = shown
-        head = f"{subject} {self.shown}".strip() if subject else ""
-        super().__init__(f"{head}: {reason}" if head else reason)
-
-    def for_option(self, flag: str, fix: str = "") -> ConfigError:
-        """This error as the user meets it: ``<flag> <value>: <reason>; <fix>`` (a reason that
-        already names the value without the flag prefix when ``flag`` is empty)."""
-        head = f"{flag} {self.shown}".strip() if flag else ""
-        text = f"{head}: {self.reason}" if head else self.reason
-        return ConfigError(f"{text}; {fix}" if fix else text)
 
 
 class DatasetError(TerrainctlError):
@@ -128,7 +105,6 @@ __all__ = [
     "FeatureError",
     "IngestFailuresError",
     "InternalError",
-    "InvalidValueError",
     "MessageError",
     "ModelError",
     "OutputError",

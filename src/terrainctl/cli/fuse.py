@@ -10,13 +10,13 @@ from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli import app, json_out, out
-from terrainctl.cli._flags import JSON_HELP, OUTPUT_HELP, Flags, named_options
+from terrainctl.cli._flags import options
 
 if TYPE_CHECKING:
     from terrainctl.stages.fuse import FuseResult, RuleScores, StageScores, SubsetScores
 
-# the core's errors (terrainctl.errors.InvalidValueError names) → the option and the fix
-FUSE_FLAGS: Flags = {"method": ("--calibrate", "")}
+# the core's words for a value at fault (an error's ``param``) → fuse's option for it
+FUSE_OPTIONS = {"calibration method": "--calibrate"}
 
 
 # the options of `fuse`
@@ -52,10 +52,12 @@ _FuseSeed = Annotated[
 ]
 _FuseOutput = Annotated[
     Path | None,
-    typer.Option("-o", "--output", help=OUTPUT_HELP.format("Fused probability table")),
+    typer.Option(
+        "-o", "--output", help="Fused probability table to write (an existing file is replaced)."
+    ),
 ]
 _FusePlot = Annotated[Path | None, typer.Option("--plot", help="Bar chart of the rules (PNG).")]
-_FuseAsJson = Annotated[bool, typer.Option("--json", help=JSON_HELP.format("result"))]
+_FuseAsJson = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")]
 
 
 @app.command()
@@ -76,7 +78,7 @@ def fuse(
     """Combine classifiers' probabilities by Kittler's rules (seed 000 Eqs. 5–8, Tables 2–4)."""
     from terrainctl.stages.fuse import fuse as run_fuse
 
-    with named_options(FUSE_FLAGS):
+    with options(FUSE_OPTIONS):
         result = run_fuse(
             probs,
             rule=rule,

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -15,6 +18,7 @@ from rich.table import Table
 
 from terrainctl.cli import (
     KeepGoingRaw,
+    _flags,
     app,
     err,
     executor_for,
@@ -22,37 +26,56 @@ from terrainctl.cli import (
     out,
     report_skipped,
 )
-from terrainctl.cli._flags import (
-    JOBS_HELP,
-    JSON_HELP,
-    OUTPUT_HELP,
-    Flags,
-    deprecated_alias,
-    named_options,
-)
-from terrainctl.errors import ConfigError, QualityGateError
+from terrainctl.errors import ConfigError, QualityGateError, TerrainctlError
 
 if TYPE_CHECKING:
     from terrainctl.stages.evaluate import Report
     from terrainctl.stages.train import ModelCard, TrainOptions, TrainResult
 
-# the core's errors (terrainctl.errors.InvalidValueError names) → the option and the fix
-TRAIN_FLAGS: Flags = {
-    "protocol": ("--cv", ""),
-    "groups": ("", "record more runs, leave such classes out with --drop-small-classes, "
-                   "or use --cv split / --cv stratified"),
-    "model": ("--model", "or auto (the best of a grouped-CV portfolio)"),
-    "fit": ("--model", "try another --model or --grid"),
-    "scaler": ("--scaler", ""),
-    "search": ("--search", ""),
-    "grid": ("--grid", ""),
-    "audit": ("--leakage-audit", ""),
-    "repeats": ("--repeat", ""),
-    "test_size": ("--test-size", ""),
-    "repeat_split": ("--repeat", "lower --test-size, record more runs, or use --cv stratified"),
-    "window": ("--repeat-cycles", ""),
-}  # fmt: skip
-EVALUATE_FLAGS: Flags = {"window": ("--decision-cycles", "")}
+# the same help for the options train, evaluate and fuse share
+JSON_HELP = "Print the {} as JSON on stdout."
+JOBS_HELP = "Fits run in parallel (default: all cores; threads under 2,000 rows)."
+OUTPUT_HELP = "{} to write (an existing file is replaced)."
+# the core's words for a value at fault (an error's ``param``) → train's option for it
+TRAIN_OPTIONS = {
+    "cross-validation protocol": "--cv",
+    "model name": "--model",
+    "model": "--model",
+    "scaler": "--scaler",
+    "grid search": "--search",
+    "grid parameter": "--grid",
+    "leakage audit": "--leakage-audit",
+    "repeats": "--repeat",
+    "test size": "--test-size",
+    "repeated splits": "--repeat",
+}
+# ... and the fix train adds to the core's line
+TRAIN_FIXES = {
+    "grouped cross-validation": "record more runs, leave such classes out with "
+    "--drop-small-classes, or use --cv split / --cv stratified",
+    "model name": "or auto (the best of a grouped-CV portfolio)",
+    "model": "try another --model or --grid",
+    "repeated splits": "lower --test-size, record more runs, or use --cv stratified",
+}
+
+
+@contextmanager
+def fixes(hints: dict[str, str]) -> Iterator[None]:
+    """Within the block, an error whose ``param`` is in ``hints`` gets that fix appended
+    (``...; record more runs``), its ``param`` kept for ``_flags.options`` to spell."""
+    try:
+        yield
+    except TerrainctlError as error:
+        if error.param not in hints:
+            raise
+        hinted = copy.copy(error)
+        hinted.args = (f"{error}; {hints[error.param]}", *error.args[1:])
+        raise hinted from None
+
+
+def deprecated(old_flag: str, new_flag: str) -> None:
+    """The one-line notice for a hidden old option name, on stderr."""
+    err.print(f"warning: {old_flag} is deprecated; use {new_flag}", highlight=False)
 
 
 def _value(text: str) -> Any:
@@ -216,8 +239,10 @@ def train(
         msg = f"--folds {folds}: cross-validation needs at least 2 folds"
         raise ConfigError(msg)
     _check_jobs(jobs)
-    repeat_cycles = deprecated_alias(repeat_cycles, cycles, "--cycles", "--repeat-cycles", err)
-    _check_cycles("--repeat-cycles", repeat_cycles)
+    if cycles is not None:
+        deprecated("train --cycles", "--repeat-cycles")
+        repeat_cycles = cycles
+    _check_cycles("--cycles" if cycles is not None else "--repeat-cycles", repeat_cycles)
     options = TrainOptions(
         model=model, extractors=extractor, scaler=scaler, cv=cv, folds=folds, seed=seed,
         grid=parse_grid(grid), search=search, leakage_audit=leakage_audit, jobs=jobs,
@@ -261,7 +286,8 @@ def _run_train(
         executor_for(1, scheduler) as executor,
         joblib_on(executor, options.jobs) as n_jobs,
         Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
-        named_options(TRAIN_FLAGS),
+        _flags.options(TRAIN_OPTIONS),
+        fixes(TRAIN_FIXES),
     ):
         task = bars.add_task(f"{options.model} grid", total=None)
         progress = TrainProgress(
@@ -495,17 +521,21 @@ def evaluate(
     """
     from terrainctl.stages.evaluate import evaluate as run_evaluate
 
-    decision_cycles = deprecated_alias(
-        decision_cycles, cycles, "--cycles", "--decision-cycles", err
-    )
-    _check_cycles("--decision-cycles", decision_cycles)
-    with named_options(EVALUATE_FLAGS):
+    flag = "--decision-cycles"
+    if cycles is not None:
+        deprecated("evaluate --cycles", flag)
+        decision_cycles, flag = cycles, "--cycles"
+    if probs_out is not None:
+        deprecated("evaluate --probs-out", "-o/--output")
+        output = probs_out
+    _check_cycles(flag, decision_cycles)
+    with _flags.options({"window size": flag}):
         result = run_evaluate(
             sources,
             split=split,
             baseline=baseline,
             max_drop=max_drop,
-            output=deprecated_alias(output, probs_out, "--probs-out", "-o/--output", err),
+            output=output,
             plot=plot,
             cycles=decision_cycles,
             collapse=collapse,

@@ -15,7 +15,7 @@ from sklearn.calibration import CalibratedClassifierCV
 from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupKFold
 
-from terrainctl.errors import ConfigError, InvalidValueError
+from terrainctl.errors import ConfigError
 
 METHODS = ("sigmoid", "isotonic")
 
@@ -136,8 +136,8 @@ def calibrate_cross_fitted(
     Returns (n, k); every row sums to 1. Deterministic for a given seed.
     """
     if method not in METHODS:
-        msg = f"unknown (use {' or '.join(METHODS)})"
-        raise InvalidValueError(msg, name="method", value=method, subject="calibration method")
+        msg = f"calibration method {method!r}: unknown (use {' or '.join(METHODS)})"
+        raise ConfigError(msg, param="calibration method")
     p, labels = _validate(probs, y)
     group_ids = np.asarray(groups)
     if group_ids.shape != labels.shape:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.errors import ConfigError, InvalidValueError
+from terrainctl.errors import ConfigError
 
 RULES = ("min", "max", "median", "product", "sum", "mean")
 
@@ -284,7 +284,7 @@ def consecutive_windows(
     """Non-overlapping runs of ``k`` consecutive samples of one recording: (m, k) row
     indices in time order, and how many trailing samples no full window held."""
     if k < 1:
-        raise InvalidValueError("must be at least 1", name="window", value=k, subject="window size")
+        raise ConfigError(f"window size {k}: must be at least 1", param="window size")
     recs = np.asarray(recordings, dtype=object)
     windows: list[NDArray[np.intp]] = []
     left = 0

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrainctl.core.models import ModelSpec, build_pipeline, resolve_grid
-from terrainctl.errors import ConfigError, InvalidValueError
+from terrainctl.errors import ConfigError
 
 Splits = list[tuple[NDArray[np.intp], NDArray[np.intp]]]
 PROTOCOLS = ("grouped", "stratified")
@@ -46,7 +46,7 @@ def cv_splits(
                 f"grouped cross-validation needs two or more groups (runs/recordings) of "
                 f"every class; {fewest!r} has {per_class[fewest]}"
             )
-            raise InvalidValueError(msg, name="groups", value=protocol)
+            raise ConfigError(msg, param="grouped cross-validation")
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         n_splits = min(folds, len(set(groups.tolist())), smallest)
         splitter: Any = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
@@ -55,12 +55,11 @@ def cv_splits(
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         if smallest < 2:
             msg = "stratified cross-validation needs at least two samples of every class"
-            raise InvalidValueError(msg, name="samples", value=protocol)
+            raise ConfigError(msg, param="stratified cross-validation")
         splitter = StratifiedKFold(n_splits=min(folds, smallest), shuffle=True, random_state=seed)
         return [(tr, te) for tr, te in splitter.split(np.zeros(len(y)), y)]
-    msg = f"unknown (use {' or '.join(PROTOCOLS)})"
-    subject = "cross-validation protocol"
-    raise InvalidValueError(msg, name="protocol", value=protocol, subject=subject)
+    msg = f"cross-validation protocol {protocol!r}: unknown (use {' or '.join(PROTOCOLS)})"
+    raise ConfigError(msg, param="cross-validation protocol")
 
 
 @dataclass
@@ -251,8 +250,8 @@ def select(
     import itertools
 
     if search not in SEARCHES:
-        msg = f"unknown (use {' or '.join(SEARCHES)})"
-        raise InvalidValueError(msg, name="search", value=search, subject="grid search")
+        msg = f"grid search {search!r}: unknown (use {' or '.join(SEARCHES)})"
+        raise ConfigError(msg, param="grid search")
     base = build_pipeline(spec, scaler=scaler, seed=seed)
     space = resolve_grid(base, spec.grid if grid is None else grid)
     splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
@@ -306,10 +305,10 @@ def select(
         return again
     if not candidates:
         msg = (
-            "cannot be fit on these features at any grid point "
+            f"model {spec.name}: cannot be fit on these features at any grid point "
             f"({failures[-1] if failures else 'no grid point'})"
         )
-        raise InvalidValueError(msg, name="fit", value=spec.name, subject="model", shown=spec.name)
+        raise ConfigError(msg, param="model")
     # the first of the best in grid order, as GridSearchCV picks
     best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
     chosen = candidates[best]
@@ -392,8 +391,8 @@ def fit_model(
             cv_splits(other, y, groups, folds=folds, seed=seed), jobs, [],
         )[0]  # fmt: skip
         if other_scores is None:
-            msg = f"{spec.name} cannot be fit on the {other} folds"
-            raise InvalidValueError(msg, name="audit", subject="leakage audit", shown="")
+            msg = f"leakage audit: {spec.name} cannot be fit on the {other} folds"
+            raise ConfigError(msg, param="leakage audit")
         by_protocol = {protocol: chosen.mean, other: float(np.mean(other_scores))}
         report_audit = {
             "grouped": by_protocol["grouped"],
@@ -491,10 +490,10 @@ def repeated_splits(
     from terrainctl.core.fusion import combine, consecutive_windows
 
     if repeats < 1:
-        raise InvalidValueError("need 1 or more", name="repeats", value=repeats, subject="repeats")
+        raise ConfigError(f"repeats {repeats}: need 1 or more", param="repeats")
     if not 0 < test_size < 1:
-        msg = "the test share must lie strictly between 0 and 1"
-        raise InvalidValueError(msg, name="test_size", value=test_size, subject="test size")
+        msg = f"test size {test_size}: the test share must lie strictly between 0 and 1"
+        raise ConfigError(msg, param="test size")
     base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
 
     def head(labels: NDArray[Any]) -> NDArray[Any]:
@@ -516,12 +515,10 @@ def repeated_splits(
                 model = clone(base).fit(features[train], y[train])
         except (ValueError, np.linalg.LinAlgError) as err:
             msg = (
-                f"split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
+                f"repeated splits: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
                 "a class has too few training samples there"
             )
-            raise InvalidValueError(
-                msg, name="repeat_split", value=i + 1, subject="repeated splits", shown=""
-            ) from None
+            raise ConfigError(msg, param="repeated splits") from None
         predicted = head(model.predict(features[test]))
         truth = head(y[test])
         if cycles > 1 and recordings is not None and times_ns is not None:

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from terrainctl.errors import InvalidValueError
+from terrainctl.errors import ConfigError
 
 SCALERS = ("minmax", "standard")
 
@@ -227,10 +227,10 @@ AUTO_PORTFOLIO = ("svm-rbf", "hgb", "extra-trees", "logistic", "ridge")
 
 
 def model_spec(name: str) -> ModelSpec:
-    """The spec of a model name, or an InvalidValueError listing the names."""
+    """The spec of a model name, or a ConfigError (param ``model name``) listing the names."""
     if name not in MODELS:
-        msg = f"unknown (available: {', '.join(MODELS)})"
-        raise InvalidValueError(msg, name="model", value=name, subject="model")
+        msg = f"model name {name!r}: unknown (available: {', '.join(MODELS)})"
+        raise ConfigError(msg, param="model name")
     return MODELS[name]
 
 
@@ -241,8 +241,8 @@ def _scaler(name: str) -> Any:
         return MinMaxScaler()  # [0, 1], as seed 002 pre-scales
     if name == "standard":
         return StandardScaler()
-    msg = f"unknown (use {' or '.join(SCALERS)})"
-    raise InvalidValueError(msg, name="scaler", value=name, subject="scaler")
+    msg = f"scaler {name!r}: unknown (use {' or '.join(SCALERS)})"
+    raise ConfigError(msg, param="scaler")
 
 
 def build_pipeline(spec: ModelSpec, *, scaler: str, seed: int) -> Any:
@@ -257,7 +257,7 @@ def build_pipeline(spec: ModelSpec, *, scaler: str, seed: int) -> Any:
 
 
 def resolve_grid(pipeline: Any, grid: dict[str, list[Any]]) -> dict[str, list[Any]]:
-    """Map short names (``C``) to pipeline parameters (``clf__C``); unknown → InvalidValueError."""
+    """Map short names (``C``) to pipeline parameters (``clf__C``); unknown → ConfigError."""
     params = pipeline.get_params()
     resolved = {}
     for key, values in grid.items():
@@ -267,8 +267,10 @@ def resolve_grid(pipeline: Any, grid: dict[str, list[Any]]) -> dict[str, list[An
         matches = [p for p in params if p.endswith(f"__{key}") and p.count("__") == 1]
         if len(matches) != 1:
             choices = sorted(p.split("__", 1)[1] for p in params if p.count("__") == 1)
-            msg = f"not a parameter of this model (one of: {', '.join(choices)})"
-            subject = "grid parameter"
-            raise InvalidValueError(msg, name="grid", value=key, subject=subject, shown=key)
+            msg = (
+                f"grid parameter {key}: not a parameter of this model "
+                f"(one of: {', '.join(choices)})"
+            )
+            raise ConfigError(msg, param="grid parameter")
         resolved[matches[0]] = values
     return resolved

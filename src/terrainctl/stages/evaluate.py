@@ -16,7 +16,7 @@ import numpy as np
 from terrainctl import __version__
 from terrainctl.core.calibration import expected_calibration_error
 from terrainctl.core.metrics import GATED, check_gates, compare_baseline, score
-from terrainctl.errors import ConfigError, DatasetError, InvalidValueError
+from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.dataset import read_document, validate
 from terrainctl.io.model_store import card_path, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
@@ -268,8 +268,8 @@ def multi_cycle(probs: ProbTable, k: int) -> tuple[ProbTable, int]:
         raise DatasetError(msg)
     windows, left = consecutive_windows(probs.keys["recording_id"], probs.keys["t_start_ns"], k)
     if len(windows) == 0:
-        msg = f"no recording has {k} consecutive samples in this split"
-        raise InvalidValueError(msg, name="window", value=k, subject="window size")
+        msg = f"window size {k}: no recording has {k} consecutive samples in this split"
+        raise ConfigError(msg, param="window size")
     labels = probs.keys.get("label")
     if labels is not None and any(len(set(labels[w].tolist())) > 1 for w in windows):
         msg = f"--decision-cycles {k}: a window spans two labels within one recording"

@@ -32,7 +32,7 @@ from terrainctl.core.model_selection import (
     select,
 )
 from terrainctl.core.models import AUTO_PORTFOLIO, ModelSpec, model_spec
-from terrainctl.errors import ConfigError, DatasetError, InvalidValueError
+from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.execution import fold_parallelism
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, TableInfo, names_sha256
 from terrainctl.io.model_store import save_model
@@ -534,8 +534,11 @@ def train(
     options = options or TrainOptions()
     progress = progress or TrainProgress()
     if options.cv not in PROTOCOLS:
-        msg = f"unknown (use {', '.join(PROTOCOLS[:-1])} or {PROTOCOLS[-1]})"
-        raise InvalidValueError(msg, name="protocol", value=options.cv, subject="cross-validation")
+        msg = (
+            f"cross-validation protocol {options.cv!r}: unknown "
+            f"(use {', '.join(PROTOCOLS[:-1])} or {PROTOCOLS[-1]})"
+        )
+        raise ConfigError(msg, param="cross-validation protocol")
     spec = None if options.model == "auto" else model_spec(options.model)
     if spec is None and options.grid is not None:
         msg = "--model auto searches each model's default grid; drop --grid"
