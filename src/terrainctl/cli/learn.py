@@ -246,8 +246,7 @@ def train(
     options = TrainOptions(
         model=model, extractors=extractor, scaler=scaler, cv=cv, folds=folds, seed=seed,
         grid=parse_grid(grid), search=search, leakage_audit=leakage_audit, jobs=jobs,
-        repeat=repeat, test_size=test_size,
-        repeat_cycles=repeat_cycles,
+        repeat=repeat, test_size=test_size, repeat_cycles=repeat_cycles,
         label_with=label_with, captures=captures, keep_going=keep_going, oof_probs=oof_probs,
         drop_small=drop_small_classes,
     )  # fmt: skip
