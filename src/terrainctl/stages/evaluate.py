@@ -303,3 +303,19 @@ def _read_report(path: Path) -> dict[str, Any]:
     return read_document(
         path, "report", "JSON report (write one with --json)", label=f"--baseline {path}"
     )
+
+
+# predict_probs and select_split are listed only for stages/simulate.py and simulate_chart.py,
+# which import them from here until they point at stages._inputs (engineer "control")
+__all__ = [
+    "BaselineComparison",
+    "Evaluation",
+    "Gate",
+    "Report",
+    "Scores",
+    "collapse_classes",
+    "evaluate",
+    "multi_cycle",
+    "predict_probs",
+    "select_split",
+]
