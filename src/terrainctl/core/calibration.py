@@ -136,7 +136,8 @@ def calibrate_cross_fitted(
     Returns (n, k); every row sums to 1. Deterministic for a given seed.
     """
     if method not in METHODS:
-        raise ConfigError(f"unknown calibration method {method!r}; use one of {', '.join(METHODS)}")
+        msg = f"calibration method {method!r}: unknown (use {' or '.join(METHODS)})"
+        raise ConfigError(msg, param="calibration method")
     p, labels = _validate(probs, y)
     group_ids = np.asarray(groups)
     if group_ids.shape != labels.shape:

@@ -284,8 +284,7 @@ def consecutive_windows(
     """Non-overlapping runs of ``k`` consecutive samples of one recording: (m, k) row
     indices in time order, and how many trailing samples no full window held."""
     if k < 1:
-        msg = f"--cycles {k}: must be at least 1"
-        raise ConfigError(msg)
+        raise ConfigError(f"window size {k}: must be at least 1", param="window size")
     recs = np.asarray(recordings, dtype=object)
     windows: list[NDArray[np.intp]] = []
     left = 0

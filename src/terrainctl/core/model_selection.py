@@ -44,10 +44,9 @@ def cv_splits(
         if per_class[fewest] < 2:
             msg = (
                 f"grouped cross-validation needs two or more groups (runs/recordings) of "
-                f"every class; {fewest!r} has {per_class[fewest]} — record more runs, leave such "
-                "classes out with --drop-small-classes, or use --cv split / --cv stratified"
+                f"every class; {fewest!r} has {per_class[fewest]}"
             )
-            raise ConfigError(msg)
+            raise ConfigError(msg, param="grouped cross-validation")
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         n_splits = min(folds, len(set(groups.tolist())), smallest)
         splitter: Any = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
@@ -56,11 +55,11 @@ def cv_splits(
         smallest = int(min(np.unique(y, return_counts=True)[1]))
         if smallest < 2:
             msg = "stratified cross-validation needs at least two samples of every class"
-            raise ConfigError(msg)
+            raise ConfigError(msg, param="stratified cross-validation")
         splitter = StratifiedKFold(n_splits=min(folds, smallest), shuffle=True, random_state=seed)
         return [(tr, te) for tr, te in splitter.split(np.zeros(len(y)), y)]
-    msg = f"--cv {protocol!r}: unknown (use grouped, stratified or split)"
-    raise ConfigError(msg)
+    msg = f"cross-validation protocol {protocol!r}: unknown (use {' or '.join(PROTOCOLS)})"
+    raise ConfigError(msg, param="cross-validation protocol")
 
 
 @dataclass
@@ -251,8 +250,8 @@ def select(
     import itertools
 
     if search not in SEARCHES:
-        msg = f"--search {search!r}: unknown (use {' or '.join(SEARCHES)})"
-        raise ConfigError(msg)
+        msg = f"grid search {search!r}: unknown (use {' or '.join(SEARCHES)})"
+        raise ConfigError(msg, param="grid search")
     base = build_pipeline(spec, scaler=scaler, seed=seed)
     space = resolve_grid(base, spec.grid if grid is None else grid)
     splits = cv_splits(protocol, y, groups, folds=folds, seed=seed)
@@ -306,10 +305,10 @@ def select(
         return again
     if not candidates:
         msg = (
-            f"--model {spec.name} cannot be fit on these features at any grid point "
-            f"({failures[-1] if failures else 'no grid point'}); try another --model or --grid"
+            f"model {spec.name}: cannot be fit on these features at any grid point "
+            f"({failures[-1] if failures else 'no grid point'})"
         )
-        raise ConfigError(msg)
+        raise ConfigError(msg, param="model")
     # the first of the best in grid order, as GridSearchCV picks
     best = max(range(len(candidates)), key=lambda i: (candidates[i].mean, -i))
     chosen = candidates[best]
@@ -392,8 +391,8 @@ def fit_model(
             cv_splits(other, y, groups, folds=folds, seed=seed), jobs, [],
         )[0]  # fmt: skip
         if other_scores is None:
-            msg = f"--leakage-audit: {spec.name} cannot be fit on the {other} folds"
-            raise ConfigError(msg)
+            msg = f"leakage audit: {spec.name} cannot be fit on the {other} folds"
+            raise ConfigError(msg, param="leakage audit")
         by_protocol = {protocol: chosen.mean, other: float(np.mean(other_scores))}
         report_audit = {
             "grouped": by_protocol["grouped"],
@@ -490,9 +489,11 @@ def repeated_splits(
 
     from terrainctl.core.fusion import combine, consecutive_windows
 
-    if repeats < 1 or not 0 < test_size < 1:
-        msg = f"--repeat {repeats} / --test-size {test_size}: need repeat >= 1, 0 < test size < 1"
-        raise ConfigError(msg)
+    if repeats < 1:
+        raise ConfigError(f"repeats {repeats}: need 1 or more", param="repeats")
+    if not 0 < test_size < 1:
+        msg = f"test size {test_size}: the test share must lie strictly between 0 and 1"
+        raise ConfigError(msg, param="test size")
     base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
 
     def head(labels: NDArray[Any]) -> NDArray[Any]:
@@ -514,11 +515,10 @@ def repeated_splits(
                 model = clone(base).fit(features[train], y[train])
         except (ValueError, np.linalg.LinAlgError) as err:
             msg = (
-                f"--repeat: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
-                "a class has too few training samples there — raise --test-size's "
-                "complement, record more runs, or use --cv stratified"
+                f"repeated splits: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
+                "a class has too few training samples there"
             )
-            raise ConfigError(msg) from None
+            raise ConfigError(msg, param="repeated splits") from None
         predicted = head(model.predict(features[test]))
         truth = head(y[test])
         if cycles > 1 and recordings is not None and times_ns is not None:

@@ -227,10 +227,10 @@ AUTO_PORTFOLIO = ("svm-rbf", "hgb", "extra-trees", "logistic", "ridge")
 
 
 def model_spec(name: str) -> ModelSpec:
-    """The spec of a model name, or a ConfigError listing the names."""
+    """The spec of a model name, or a ConfigError (param ``model name``) listing the names."""
     if name not in MODELS:
-        msg = f"--model {name!r}: unknown (available: {', '.join(MODELS)}, auto)"
-        raise ConfigError(msg)
+        msg = f"model name {name!r}: unknown (available: {', '.join(MODELS)})"
+        raise ConfigError(msg, param="model name")
     return MODELS[name]
 
 
@@ -241,8 +241,8 @@ def _scaler(name: str) -> Any:
         return MinMaxScaler()  # [0, 1], as seed 002 pre-scales
     if name == "standard":
         return StandardScaler()
-    msg = f"--scaler {name!r}: unknown (use {' or '.join(SCALERS)})"
-    raise ConfigError(msg)
+    msg = f"scaler {name!r}: unknown (use {' or '.join(SCALERS)})"
+    raise ConfigError(msg, param="scaler")
 
 
 def build_pipeline(spec: ModelSpec, *, scaler: str, seed: int) -> Any:
@@ -267,7 +267,10 @@ def resolve_grid(pipeline: Any, grid: dict[str, list[Any]]) -> dict[str, list[An
         matches = [p for p in params if p.endswith(f"__{key}") and p.count("__") == 1]
         if len(matches) != 1:
             choices = sorted(p.split("__", 1)[1] for p in params if p.count("__") == 1)
-            msg = f"--grid {key}: not a parameter of this model (one of: {', '.join(choices)})"
-            raise ConfigError(msg)
+            msg = (
+                f"grid parameter {key}: not a parameter of this model "
+                f"(one of: {', '.join(choices)})"
+            )
+            raise ConfigError(msg, param="grid parameter")
         resolved[matches[0]] = values
     return resolved
