@@ -305,8 +305,6 @@ def _read_report(path: Path) -> dict[str, Any]:
     )
 
 
-# predict_probs and select_split are listed only for stages/simulate.py and simulate_chart.py,
-# which import them from here until they point at stages._inputs (engineer "control")
 __all__ = [
     "BaselineComparison",
     "Evaluation",
@@ -316,6 +314,4 @@ __all__ = [
     "collapse_classes",
     "evaluate",
     "multi_cycle",
-    "predict_probs",
-    "select_split",
 ]

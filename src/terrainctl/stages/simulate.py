@@ -77,7 +77,7 @@ def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, An
 def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
     """Pools and runs from a probability table's labelled test rows; a table without a
     test split is refused (its predictions include training rows) unless allowed."""
-    from terrainctl.stages.evaluate import select_split
+    from terrainctl.stages._inputs import select_split
 
     probs, split = select_split(probs, "auto")
     if split != "test" and not allow_in_sample:
@@ -250,7 +250,7 @@ def load_classifier(
     if confusion is not None:
         return classifier_from_report(confusion)
     from terrainctl.io.probs import read_probs
-    from terrainctl.stages.evaluate import predict_probs
+    from terrainctl.stages._inputs import predict_probs
 
     table = predict_probs(model, features or []) if model is not None else read_probs(probs)  # type: ignore[arg-type]
     return classifier_from_probs(table, allow_in_sample=allow_in_sample)

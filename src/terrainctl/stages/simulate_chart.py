@@ -105,7 +105,7 @@ def replay_route_recording(
     """Classify, filter and run the chart over every route recording of ``captures``;
     ``operator``: the scripted times (s) of the operator's event (None: simulated)."""
     from terrainctl.io.capture_reader import read_recording
-    from terrainctl.stages.evaluate import predict_probs
+    from terrainctl.stages._inputs import predict_probs
     from terrainctl.stages.simulate import classifier_from_probs
 
     probs = predict_probs(model, features)
