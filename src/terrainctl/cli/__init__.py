@@ -32,11 +32,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from terrainctl import __version__
+from terrainctl.cli._coerce import install as _install_plain_coercion
 from terrainctl.errors import IngestFailuresError, InternalError, TerrainctlError
 
 if TYPE_CHECKING:
     from terrainctl.execution import Executor
 
+_install_plain_coercion()  # plain option values without pydantic (start-up time)
 app = typer.Typer(
     name="terrainctl",
     help="Terrain classifiers and a terrain-aware gait supervisor from robot sensor logs.",
