@@ -84,3 +84,31 @@ def test_unstamped_wrench() -> None:
                              "geometry_msgs/msg/Wrench", enc)  # fmt: skip
         assert batch is not None and batch.stamp_ns is None
         assert batch.values.tolist() == [[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]] * 2
+
+
+@pytest.mark.parametrize(("store", "encoding"), [(ROS2, "cdr"), (ROS1, "ros1")])
+@pytest.mark.parametrize("frames", [["imu_link"], ["imu_a", "imu_b"], [""]])
+@pytest.mark.parametrize("gap", [0, 3])
+def test_same_length_messages_evenly_or_unevenly_spaced(store, encoding, frames, gap) -> None:  # type: ignore[no-untyped-def]
+    """One message length: the row-view path (strided when gap is 0, gathered otherwise)."""
+    from terrainctl.io.logs.bulk import decode_fixed
+
+    msgs = [_imu(store, i, frames[i % len(frames)]) for i in range(25)]
+    ser = store.serialize_cdr if encoding == "cdr" else store.serialize_ros1
+    datas = [bytes(ser(m, "sensor_msgs/msg/Imu")) for m in msgs]
+    pad = [b"\xff" * (gap * (i % 2)) for i in range(len(datas))]
+    blob = b"".join(p + d for p, d in zip(pad, datas, strict=True))
+    lengths = np.array([len(d) for d in datas], dtype=np.int64)
+    starts = np.cumsum([len(p) for p in pad]) + np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    batch = decode_fixed(blob, starts.astype(np.int64), lengths, "sensor_msgs/msg/Imu", encoding)
+    assert batch is not None
+    assert batch.frame_id == [m.header.frame_id for m in msgs]
+    want = decode_batch(datas, "sensor_msgs/msg/Imu", encoding)
+    assert want is not None
+    np.testing.assert_array_equal(batch.values, want.values)
+    assert batch.values[3, 0] == msgs[3].orientation.x
+    assert batch.values[24, -1] == msgs[24].linear_acceleration_covariance[-1]
+    assert batch.stamp_ns is not None and want.stamp_ns is not None
+    assert batch.stamp_ns.tolist() == want.stamp_ns.tolist()
+    nsec = getattr(msgs[7].header.stamp, "nanosec", getattr(msgs[7].header.stamp, "nsec", 0))
+    assert batch.stamp_ns[7] == msgs[7].header.stamp.sec * 10**9 + nsec

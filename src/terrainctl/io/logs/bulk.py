@@ -22,6 +22,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from terrainctl.io.logs.mcap_chunks import columns_of, record_rows
+
 # msgtype → (has header, number of float64 values)
 LAYOUTS: dict[str, tuple[bool, int]] = {
     "geometry_msgs/msg/WrenchStamped": (True, 6),
@@ -84,6 +86,10 @@ def decode_fixed(
     if not len(starts) or encoding not in {"cdr", "ros1"}:
         return None
     buf = np.frombuffer(data, dtype=np.uint8)
+    if has_header and lengths.min() == lengths.max():
+        same = _decode_same_length(buf, starts, int(lengths[0]), nvals, encoding)
+        if same is not None:
+            return same
     base = starts + (4 if encoding == "cdr" else 0)
     # bytes 0-1 of the CDR encapsulation header are 00 01 for little-endian CDR
     if encoding == "cdr" and (
@@ -118,3 +124,42 @@ def decode_fixed(
     idx = value_at[:, None] + np.arange(8 * nvals)
     values = buf[idx].copy().view("<f8").reshape(len(starts), nvals)
     return Batch(stamp_ns, frame_ids, values)
+
+
+def _decode_same_length(
+    buf: NDArray[np.uint8], starts: NDArray[np.int64], size: int, nvals: int, encoding: str
+) -> Batch | None:
+    """:func:`decode_fixed` of messages of one length ``size`` with one frame_id length:
+    every field sits at the same offset of each message, read from an (n, size) row view
+    (no gather when the messages are evenly spaced). None: not that case, or not the layout
+    (the general path then decides)."""
+    cdr = encoding == "cdr"
+    base = 4 if cdr else 0
+    off = base + (0 if cdr else 4)  # ROS1: seq first
+    if size < off + 12 or int(starts.min()) < 0 or int(starts.max()) + size > len(buf):
+        return None
+    rows = record_rows(buf, starts, size)
+    if cdr and (np.any(rows[:, 0] != 0) or np.any(rows[:, 1] != 1)):
+        return None
+    strlen = columns_of(rows, off + 8, 4, "<u4")
+    width = int(strlen[0])
+    if np.any(strlen != width):
+        return None
+    if cdr:
+        value_at = base + ((off - base + 12 + width + 7) // 8) * 8
+        text_len = max(width - 1, 0)
+    else:
+        value_at, text_len = off + 12 + width, width
+    if value_at + 8 * nvals != size:
+        return None
+    sec = columns_of(rows, off, 4, "<u4")
+    if cdr:
+        sec = np.where(sec >= 2**31, sec - 2**32, sec)  # int32 in CDR
+    stamp_ns = sec * 1_000_000_000 + columns_of(rows, off + 4, 4, "<u4")
+    text = rows[:, off + 12 : off + 12 + text_len]
+    if text_len and not np.all(text == text[0]):
+        frame_ids = [bytes(t).decode("utf-8", errors="replace") for t in text]
+    else:
+        frame_ids = [bytes(text[0]).decode("utf-8", errors="replace")] * len(starts)
+    block = np.ascontiguousarray(rows[:, value_at:size])
+    return Batch(stamp_ns, frame_ids, block.view("<f8").reshape(len(starts), nvals))

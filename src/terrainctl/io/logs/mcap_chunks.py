@@ -71,6 +71,36 @@ def decompress(chunk: Any) -> bytes:
     return data
 
 
+def record_rows(
+    view: NDArray[np.uint8], offsets: NDArray[np.int64], width: int
+) -> NDArray[np.uint8]:
+    """``view[offsets[i] : offsets[i] + width]`` as rows of an (n, width) array.
+
+    Evenly spaced offsets (a chunk of same-size records) give a strided view of ``view``
+    without a copy; any others are gathered. Every row must lie inside ``view``.
+    """
+    n = len(offsets)
+    if n > 1:
+        step = int(offsets[1] - offsets[0])
+        even = step >= width and bool(np.all(np.diff(offsets) == step))
+    else:
+        step, even = width, n == 1
+    if even and int(offsets[0]) >= 0 and int(offsets[-1]) + width <= len(view):
+        start = view[int(offsets[0]) :]
+        rows: NDArray[np.uint8] = np.lib.stride_tricks.as_strided(
+            start, (n, width), (step, 1), writeable=False
+        )
+        return rows
+    gathered: NDArray[np.uint8] = view[offsets[:, None] + np.arange(width)]
+    return gathered
+
+
+def columns_of(rows: NDArray[np.uint8], at: int, size: int, kind: str) -> NDArray[Any]:
+    """Bytes ``at : at + size`` of every row as one little-endian value each (int64 copy)."""
+    values: NDArray[Any] = np.ascontiguousarray(rows[:, at : at + size]).view(kind)[:, 0]
+    return values.astype(np.int64)
+
+
 def _uniform_offsets(buf: bytes) -> NDArray[np.int64] | None:
     """Record offsets when every record is a Message of the first record's length."""
     size = len(buf)
@@ -83,7 +113,7 @@ def _uniform_offsets(buf: bytes) -> NDArray[np.int64] | None:
     view = np.frombuffer(buf, dtype=np.uint8)
     if np.any(view[offsets] != OP_MESSAGE):
         return None
-    lengths = view[offsets[:, None] + np.arange(1, 9)].copy().view("<u8")[:, 0]
+    lengths = columns_of(record_rows(view, offsets, 9), 1, 8, "<u8")
     return offsets if np.all(lengths == stride - 9) else None
 
 
@@ -117,12 +147,10 @@ def walk_chunk(buf: bytes) -> tuple[NDArray[np.int64], list[tuple[int, bytes]]]:
 
 def message_batch(buf: bytes, offsets: NDArray[np.int64]) -> MessageBatch:
     """Gather the Message fields at record ``offsets`` of ``buf``."""
-    view = np.frombuffer(buf, dtype=np.uint8)
+    rows = record_rows(np.frombuffer(buf, dtype=np.uint8), offsets, 9 + MESSAGE_HEADER)
 
     def field(at: int, size: int, kind: str) -> NDArray[np.int64]:
-        idx = offsets[:, None] + (at + np.arange(size))
-        values: NDArray[Any] = view[idx].copy().view(kind)[:, 0]
-        return values.astype(np.int64)
+        return columns_of(rows, at, size, kind)
 
     lengths = field(1, 8, "<u8") - MESSAGE_HEADER
     if np.any(lengths < 0):
