@@ -46,7 +46,7 @@ def _gather_u32(buf: NDArray[np.uint8], pos: NDArray[np.int64]) -> NDArray[np.in
     return words.astype(np.int64)
 
 
-def decode_batch(datas: list[bytes], msgtype: str, encoding: str) -> Batch | None:
+def decode_batch(datas: list[bytes | memoryview], msgtype: str, encoding: str) -> Batch | None:
     """Decode ``datas`` (all of ``msgtype`` in ``encoding``) or return None if any differs."""
     if not datas:
         return None
@@ -72,7 +72,7 @@ def _frame_ids(buf: NDArray[np.uint8], at: NDArray[np.int64], size: NDArray[np.i
 
 
 def decode_fixed(
-    data: bytes,
+    data: bytes | memoryview,
     starts: NDArray[np.int64],
     lengths: NDArray[np.int64],
     msgtype: str,

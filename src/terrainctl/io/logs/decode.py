@@ -63,8 +63,10 @@ class Decoder:
         self.distro = distro
         self._funcs: dict[int, Any] = {}
 
-    def decode(self, channel: Channel, data: bytes) -> Any:
-        """Return the message as an object with ROS field names (``msg.header.stamp.sec``)."""
+    def decode(self, channel: Channel, data: bytes | memoryview) -> Any:
+        """Return the message as an object with ROS field names (``msg.header.stamp.sec``).
+
+        A memoryview is decoded in place: arrays of the message may be views of it."""
         func = self._funcs.get(channel.id)
         if func is None:
             func = self._funcs[channel.id] = self._resolve(channel)
@@ -116,5 +118,5 @@ class Decoder:
         return store
 
 
-def _decode_json(data: bytes) -> Any:
-    return json.loads(data, object_hook=lambda d: SimpleNamespace(**d))
+def _decode_json(data: bytes | memoryview) -> Any:
+    return json.loads(bytes(data), object_hook=lambda d: SimpleNamespace(**d))

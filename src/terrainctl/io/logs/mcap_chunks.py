@@ -23,12 +23,15 @@ OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_STATISTICS = 0x03, 0x04, 0x05, 0x0B
 MESSAGE_HEADER = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
 
 
+Buffer = bytes | memoryview
+
+
 @dataclass(frozen=True, slots=True)
 class MessageBatch:
     """The messages of one chunk, in file order; ``data`` of message i is
     ``buffer[starts[i] : starts[i] + lengths[i]]``."""
 
-    buffer: bytes
+    buffer: Buffer
     channel_ids: NDArray[np.int64]
     log_times: NDArray[np.int64]
     publish_times: NDArray[np.int64]
@@ -39,18 +42,54 @@ class MessageBatch:
     def __len__(self) -> int:
         return len(self.starts)
 
-    def data(self, i: int) -> bytes:
-        """Serialized bytes of message ``i``."""
+    def data(self, i: int) -> Buffer:
+        """Serialized bytes of message ``i`` (a view when ``buffer`` is a memoryview)."""
         start = int(self.starts[i])
         return self.buffer[start : start + int(self.lengths[i])]
 
 
-def decompress(chunk: Any) -> bytes:
-    """The uncompressed records of an mcap ``Chunk`` record, CRC-checked."""
+@dataclass(frozen=True, slots=True)
+class ChunkRecord:
+    """An MCAP Chunk record's fields; ``data`` is a view of the record's bytes (no copy)."""
+
+    message_start_time: int
+    message_end_time: int
+    uncompressed_size: int
+    uncompressed_crc: int
+    compression: str
+    data: memoryview
+
+
+def chunk_record(content: bytes) -> ChunkRecord:
+    """Parse a Chunk record's content as ``mcap.records.Chunk.read`` does, without copying
+    the compressed records (same exceptions on a short record: struct.error, EndOfFile)."""
+    from mcap.exceptions import EndOfFile
+
+    view = memoryview(content)
+    pos = 0
+
+    def take(n: int) -> memoryview:
+        nonlocal pos
+        piece = view[pos : pos + n]
+        pos += len(piece)
+        if n and not len(piece):
+            raise EndOfFile()
+        return piece
+
+    start, end, size = (struct.unpack("<Q", take(8))[0] for _ in range(3))
+    crc = struct.unpack("<I", take(4))[0]
+    compression = str(take(struct.unpack("<I", take(4))[0]), "utf-8")
+    data = take(struct.unpack("<Q", take(8))[0])
+    return ChunkRecord(start, end, size, crc, compression, data)
+
+
+def decompress(chunk: Any) -> Buffer:
+    """The uncompressed records of a Chunk record (:class:`ChunkRecord` or mcap's), CRC-checked;
+    an uncompressed chunk's records are returned as they are (a view, no copy)."""
     if chunk.compression == "zstd":
         import zstandard
 
-        data: bytes = zstandard.ZstdDecompressor().decompress(
+        data: Buffer = zstandard.ZstdDecompressor().decompress(
             chunk.data, max_output_size=chunk.uncompressed_size
         )
     elif chunk.compression == "lz4":
@@ -101,7 +140,7 @@ def columns_of(rows: NDArray[np.uint8], at: int, size: int, kind: str) -> NDArra
     return values.astype(np.int64)
 
 
-def _uniform_offsets(buf: bytes) -> NDArray[np.int64] | None:
+def _uniform_offsets(buf: Buffer) -> NDArray[np.int64] | None:
     """Record offsets when every record is a Message of the first record's length."""
     size = len(buf)
     if size < 9 or buf[0] != OP_MESSAGE:
@@ -117,13 +156,13 @@ def _uniform_offsets(buf: bytes) -> NDArray[np.int64] | None:
     return offsets if np.all(lengths == stride - 9) else None
 
 
-def walk_chunk(buf: bytes) -> tuple[NDArray[np.int64], list[tuple[int, bytes]]]:
+def walk_chunk(buf: Buffer) -> tuple[NDArray[np.int64], list[tuple[int, Buffer]]]:
     """Offsets of the Message records in ``buf`` and the other records as (opcode, content)."""
     offsets = _uniform_offsets(buf)
     if offsets is not None:
         return offsets, []
     found: list[int] = []
-    others: list[tuple[int, bytes]] = []
+    others: list[tuple[int, Buffer]] = []
     unpack = struct.Struct("<BQ").unpack_from
     pos, end = 0, len(buf)
     while pos < end:
@@ -145,7 +184,7 @@ def walk_chunk(buf: bytes) -> tuple[NDArray[np.int64], list[tuple[int, bytes]]]:
     return np.asarray(found, dtype=np.int64), others
 
 
-def message_batch(buf: bytes, offsets: NDArray[np.int64]) -> MessageBatch:
+def message_batch(buf: Buffer, offsets: NDArray[np.int64]) -> MessageBatch:
     """Gather the Message fields at record ``offsets`` of ``buf``."""
     rows = record_rows(np.frombuffer(buf, dtype=np.uint8), offsets, 9 + MESSAGE_HEADER)
 
@@ -216,7 +255,7 @@ def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
             return
 
 
-def parse(opcode: int, content: bytes) -> Any:
+def parse(opcode: int, content: Buffer) -> Any:
     """One record from its content bytes, with mcap's record classes."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Chunk, Message, Schema, Statistics

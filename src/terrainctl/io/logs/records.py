@@ -35,11 +35,12 @@ class Channel:
 
 @dataclass(frozen=True, slots=True)
 class RawMessage:
-    """One undecoded message: its channel, log time (int ns) and serialized bytes."""
+    """One undecoded message: its channel, log time (int ns) and serialized bytes (a
+    memoryview into its chunk for MCAP: ``bytes(data)`` where bytes are needed)."""
 
     channel: Channel
     log_time_ns: int
-    data: bytes
+    data: bytes | memoryview
     publish_time_ns: int = 0
     sequence: int = 0
 

@@ -177,7 +177,7 @@ class BulkHandler(Handler):
         super().__init__(path, decoder, writer)
         self.modality, self.channel = modality, channel
         self.func = conv.wrench_row if modality == "ft" else conv.imu_row
-        self.datas: list[bytes] = []
+        self.datas: list[bytes | memoryview] = []
         self.times: list[int] = []
         self.blocks: list[dict[str, Any]] = []
         self.block_rows = 0
@@ -190,7 +190,7 @@ class BulkHandler(Handler):
 
     def add_arrays(
         self,
-        buffer: bytes,
+        buffer: bytes | memoryview,
         starts: NDArray[np.int64],
         lengths: NDArray[np.int64],
         log_times: NDArray[np.int64],

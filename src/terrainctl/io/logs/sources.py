@@ -29,6 +29,7 @@ from terrainctl.io.logs.mcap_chunks import (
     OP_MESSAGE,
     OP_SCHEMA,
     OP_STATISTICS,
+    chunk_record,
     decompress,
     message_batch,
     parse,
@@ -200,7 +201,7 @@ class McapSource(_Base):
             size = os.fstat(stream.fileno()).st_size
             for opcode, content in read_records(stream, size):
                 if opcode == OP_CHUNK:
-                    chunk = self._chunk(parse(opcode, content), schemas, channels)
+                    chunk = self._chunk(chunk_record(content), schemas, channels)
                     if chunk is not None:
                         yield chunk
                 elif opcode == OP_MESSAGE:
