@@ -112,3 +112,14 @@ def test_same_length_messages_evenly_or_unevenly_spaced(store, encoding, frames,
     assert batch.stamp_ns.tolist() == want.stamp_ns.tolist()
     nsec = getattr(msgs[7].header.stamp, "nanosec", getattr(msgs[7].header.stamp, "nsec", 0))
     assert batch.stamp_ns[7] == msgs[7].header.stamp.sec * 10**9 + nsec
+
+
+def test_channel_id_helpers_equal_numpy_set_functions() -> None:
+    from terrainctl.io.logs.records import among, channel_ids
+
+    rng = np.random.default_rng(3)
+    for drawn in (rng.integers(0, 7, 500), rng.integers(2**20, 2**31, 50), np.zeros(0)):
+        ids = drawn.astype(np.int64)
+        assert channel_ids(ids) == np.unique(ids).tolist()
+        wanted = np.unique(ids).tolist()[::2]
+        np.testing.assert_array_equal(among(ids, wanted), np.isin(ids, wanted))

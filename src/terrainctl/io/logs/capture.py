@@ -14,7 +14,7 @@ from terrainctl.io.dataset import DatasetConfig, RecordingSpec
 from terrainctl.io.logs import messages as conv
 from terrainctl.io.logs.decode import Decoder
 from terrainctl.io.logs.formats import Format
-from terrainctl.io.logs.records import Channel, ChunkMessages, RawMessage
+from terrainctl.io.logs.records import Channel, ChunkMessages, RawMessage, among, channel_ids
 from terrainctl.io.logs.routing import (
     TYPE_MODALITY,
     BulkHandler,
@@ -212,7 +212,7 @@ class _Capture:
         b = chunk.batch
         ids = b.channel_ids
         bulk: dict[int, BulkHandler] = {}
-        for cid in np.unique(ids).tolist():
+        for cid in channel_ids(ids):
             channel = chunk.channels[cid]
             first = int(np.argmax(ids == cid))
             try:
@@ -226,7 +226,7 @@ class _Capture:
             for raw in chunk.expand():
                 self.message(raw)
             return
-        in_bulk = np.isin(ids, list(bulk))
+        in_bulk = among(ids, list(bulk))
         for i in np.flatnonzero(~in_bulk).tolist():
             cid = int(ids[i])
             self.message(

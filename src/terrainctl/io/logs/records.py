@@ -5,6 +5,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 from terrainctl.io.logs.mcap_chunks import MessageBatch
 
 
@@ -14,6 +17,23 @@ def normalize_msgtype(name: str) -> str:
     if len(parts) == 2:
         return f"{parts[0]}/msg/{parts[1]}"
     return name
+
+
+def channel_ids(ids: NDArray[np.int64]) -> list[int]:
+    """The distinct ids in ``ids``, ascending (``np.unique`` imports numpy.ma: 15-50 ms)."""
+    if not len(ids):
+        return []
+    if int(ids.min()) >= 0 and int(ids.max()) < 2**20:
+        return np.flatnonzero(np.bincount(ids)).tolist()
+    return sorted(set(ids.tolist()))
+
+
+def among(ids: NDArray[np.int64], wanted: list[int]) -> NDArray[np.bool_]:
+    """``np.isin(ids, wanted)`` for channel ids."""
+    out = np.zeros(len(ids), dtype=bool)
+    for cid in wanted:
+        out |= ids == cid
+    return out
 
 
 @dataclass(frozen=True)

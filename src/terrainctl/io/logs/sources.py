@@ -19,8 +19,6 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
-import numpy as np
-
 from terrainctl.errors import ReaderError
 from terrainctl.io.logs.formats import Format, detect_format
 from terrainctl.io.logs.mcap_chunks import (
@@ -36,7 +34,13 @@ from terrainctl.io.logs.mcap_chunks import (
     read_records,
     walk_chunk,
 )
-from terrainctl.io.logs.records import Channel, ChunkMessages, RawMessage, normalize_msgtype
+from terrainctl.io.logs.records import (
+    Channel,
+    ChunkMessages,
+    RawMessage,
+    channel_ids,
+    normalize_msgtype,
+)
 
 
 class _Base(ABC):
@@ -243,7 +247,7 @@ class McapSource(_Base):
         if not len(offsets):
             return None
         batch = message_batch(buf, offsets)
-        unknown = set(np.unique(batch.channel_ids).tolist()) - set(channels)
+        unknown = set(channel_ids(batch.channel_ids)) - set(channels)
         if unknown:
             msg = (
                 f"{self.path}: messages on channel(s) {sorted(unknown)} that are never "
