@@ -400,6 +400,17 @@ def cloud_rows(repeat: int, n: int) -> None:
         statistics.median(times["ours"]) * 1e3 <= 10, before)  # fmt: skip
 
 
+def compile_terrainctl() -> None:
+    """Write terrainctl's bytecode before measuring, as an installed package has it. With
+    PYTHONDONTWRITEBYTECODE set (or a read-only tree) every child would compile terrainctl
+    from source again (0.1-0.25 s), while the baseline's rosbags comes compiled."""
+    import compileall
+
+    import terrainctl
+
+    compileall.compile_dir(Path(terrainctl.__file__).parent, quiet=1)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -409,10 +420,11 @@ def main() -> int:
     repeat = 2 if args.quick else args.repeat
     only = set(args.only.split(","))
     OUT.mkdir(parents=True, exist_ok=True)
+    compile_terrainctl()
     print(f"date {datetime.now(UTC).isoformat(timespec='seconds')}; {cpu_model()}, "
           f"{os.cpu_count()} CPUs; load average (1/5 min) {load()}; "
           f"python {platform.python_version()}; {repeat} repeats, interleaved; "
-          "each row: median [min-max]", flush=True)  # fmt: skip
+          "each row: median [min-max]; terrainctl bytecode compiled first", flush=True)  # fmt: skip
     n_ft = 20_000 if args.quick else 200_000
     if "startup" in only:
         startup_rows(repeat)
