@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrainctl.io.logs.mcap_chunks import MessageBatch
+from terrainctl.io.logs.mcap_chunks import MessageBatch, columns_of, record_rows
 
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 
@@ -116,11 +116,6 @@ def _read_index(reader: Any, bio: Any) -> BagIndex | None:
     return BagIndex(reader, conn_ids[perm], t[perm], chunk_pos[perm], offs[perm], counts)
 
 
-def _u32(view: NDArray[np.uint8], pos: NDArray[np.int64]) -> NDArray[np.int64]:
-    words: NDArray[np.uint32] = view[pos[:, None] + np.arange(4)].copy().view("<u4")[:, 0]
-    return words.astype(np.int64)
-
-
 def _header_fields(buf: bytes, pos: int) -> dict[bytes, tuple[int, int]]:
     """Fields of the record header at ``pos``: name -> (value offset from pos, value size)."""
     size = int.from_bytes(buf[pos : pos + 4], "little")
@@ -155,16 +150,18 @@ def _locate(
     if fields[b"conn"][1] != 4 or fields[b"time"][1] != 8:
         return None
     hl = int.from_bytes(buf[first : first + 4], "little")
-    if int(offsets.max()) + 8 + hl > len(buf):
+    if int(offsets.min()) < 0 or int(offsets.max()) + 8 + hl > len(buf):
         return None
-    if np.any(_u32(view, offsets) != hl) or np.any(view[offsets + fields[b"op"][0]] != 2):
+    rows = record_rows(view, offsets, 8 + hl)  # header length, header, data length
+    if np.any(columns_of(rows, 0, 4, "<u4") != hl) or np.any(rows[:, fields[b"op"][0]] != 2):
         return None
-    if np.any(_u32(view, offsets + fields[b"conn"][0]) != conn):
+    if np.any(columns_of(rows, fields[b"conn"][0], 4, "<u4") != conn):
         return None
-    at = offsets + fields[b"time"][0]
-    if np.any(_u32(view, at) * 1_000_000_000 + _u32(view, at + 4) != times):
+    at = fields[b"time"][0]
+    stamps = columns_of(rows, at, 4, "<u4") * 1_000_000_000 + columns_of(rows, at + 4, 4, "<u4")
+    if np.any(stamps != times):
         return None
-    lengths = _u32(view, offsets + 4 + hl)
+    lengths = columns_of(rows, 4 + hl, 4, "<u4")
     starts = offsets + 8 + hl
     if np.any(starts + lengths > len(buf)):
         msg = "message data runs past the end of its chunk"
