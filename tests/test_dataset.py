@@ -115,3 +115,25 @@ def test_sqlite_bag_without_stored_definitions_uses_the_distro_typestore(tmp_pat
     assert dict(row["tables"]) == {
         "camera_info": 2, "cloud": 4, "depth": 7, "ft": 25, "imu": 10, "joints": 6, "rgb": 8,
     }  # fmt: skip
+
+
+def test_hash_ahead_gives_the_same_sha256_and_notices_a_change(tmp_path: Path) -> None:
+    import hashlib
+    import os
+
+    from terrainctl.io.dataset import _AHEAD, content_sha256, hash_ahead
+
+    log = tmp_path / "a.mcap"
+    log.write_bytes(b"x" * 5_000_000)
+    want = hashlib.sha256(b"x" * 5_000_000).hexdigest()
+    hash_ahead(log)
+    assert log.absolute() in _AHEAD
+    assert content_sha256(log) == want
+    assert log.absolute() not in _AHEAD  # collected once
+    hash_ahead(log)
+    _AHEAD[log.absolute()][1].join()
+    log.write_bytes(b"y" * 5_000_000)
+    os.utime(log, ns=(1, 1))  # another stamp even on a coarse clock
+    assert content_sha256(log) == hashlib.sha256(b"y" * 5_000_000).hexdigest()
+    hash_ahead(tmp_path)  # a folder of logs: left to the recordings' own hashing
+    assert tmp_path.absolute() not in _AHEAD

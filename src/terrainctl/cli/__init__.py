@@ -229,7 +229,9 @@ def ingest(
     Writes one Parquet table per modality and recording under OUTPUT/<modality>/ and
     OUTPUT/recordings.parquet with per-topic message counts checked against each file's index.
     """
-    from terrainctl.io.dataset import parse_topic_overrides
+    from terrainctl.io.dataset import hash_ahead, parse_topic_overrides
+
+    hash_ahead(dataset)  # one log: its sha256 overlaps the imports below (numpy, pyarrow)
     from terrainctl.io.logs.routing import TOPIC_MODALITIES
     from terrainctl.stages.ingest import ingest as run_ingest
 

@@ -8,6 +8,7 @@ Schemas in ``schemas/``. A single log file or bag directory is a dataset of one 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -355,8 +356,56 @@ def _from_manifest(
     return specs
 
 
+# path (absolute) -> (its stat stamp when hashing began, the thread, where it puts the hash)
+_AHEAD: dict[Path, tuple[Any, Any, dict[str, str]]] = {}
+
+
+def _stamp(path: Path) -> Any:
+    """What tells a changed file or bag directory apart; None when it cannot be read."""
+    try:
+        files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+        return [(str(f), f.stat().st_ino, f.stat().st_size, f.stat().st_mtime_ns) for f in files]
+    except OSError:
+        return None
+
+
+def hash_ahead(dataset: Path) -> None:
+    """Start hashing ``dataset`` on a thread when it is one log (a file or a bag directory),
+    so the hash overlaps the start-up imports; :func:`content_sha256` collects it. Anything
+    else, or a path that cannot be read, is left to :func:`content_sha256` itself."""
+    import threading
+
+    if not (dataset.is_file() or (dataset / "metadata.yaml").is_file()):
+        return
+    stamp = _stamp(dataset)
+    if stamp is None:
+        return
+    box: dict[str, str] = {}
+
+    def run() -> None:
+        with contextlib.suppress(OSError):  # content_sha256 hashes again and reports it
+            box["sha256"] = _sha256(dataset)
+
+    thread = threading.Thread(target=run, name="terrainctl-hash-ahead", daemon=True)
+    thread.start()
+    _AHEAD[dataset.absolute()] = (stamp, thread, box)
+
+
 def content_sha256(path: Path, chunk: int = 2**22) -> str:
-    """SHA-256 of a file, or of a bag directory's files (names and bytes, in sorted order)."""
+    """SHA-256 of a file, or of a bag directory's files (names and bytes, in sorted order).
+
+    A hash :func:`hash_ahead` computed is used when the file is unchanged since it began.
+    """
+    ahead = _AHEAD.pop(path.absolute(), None)
+    if ahead is not None:
+        stamp, thread, box = ahead
+        thread.join()
+        if "sha256" in box and _stamp(path) == stamp:
+            return box["sha256"]
+    return _sha256(path, chunk)
+
+
+def _sha256(path: Path, chunk: int = 2**22) -> str:
     digest = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     for file in files:
