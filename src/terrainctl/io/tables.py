@@ -13,7 +13,7 @@ import contextlib
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -400,10 +400,25 @@ def _payload_array(values: list[Any]) -> pa.Array:
     )  # fmt: skip
 
 
+class Repeated(NamedTuple):
+    """A column of ``n`` copies of one string (a topic, a frame_id) without a Python list."""
+
+    value: str
+    n: int
+
+    def tolist(self) -> list[str]:
+        return [self.value] * self.n
+
+
 def _column_array(values: Any, typ: pa.DataType) -> pa.Array | pa.ChunkedArray:
-    """Arrow array from a list or numpy column; a 2-D array fills a list column row by row."""
+    """Arrow array from a list, numpy or :class:`Repeated` column; a 2-D array fills a list
+    column row by row."""
     if isinstance(values, pa.Array | pa.ChunkedArray):
         return values
+    if isinstance(values, Repeated):
+        if typ == pa.string() and type(values.value) is str and values.n:
+            return _constant(values.value, typ, values.n)
+        values = values.tolist()
     if isinstance(values, np.ndarray) and values.ndim == 2:
         offsets = np.arange(0, values.size + 1, max(values.shape[1], 1), dtype=np.int32)
         flat = _from_numpy(values.ravel(), pa.float64())

@@ -136,8 +136,8 @@ def record_rows(
 
 def columns_of(rows: NDArray[np.uint8], at: int, size: int, kind: str) -> NDArray[Any]:
     """Bytes ``at : at + size`` of every row as one little-endian value each (int64 copy)."""
-    values: NDArray[Any] = np.ascontiguousarray(rows[:, at : at + size]).view(kind)[:, 0]
-    return values.astype(np.int64)
+    values: NDArray[Any] = rows[:, at : at + size].view(kind)[:, 0]  # a view: rows' last
+    return values.astype(np.int64)  # axis is contiguous; one copy here
 
 
 def _uniform_offsets(buf: Buffer) -> NDArray[np.int64] | None:

@@ -24,7 +24,7 @@ from terrainctl.io.logs.bulk import Batch, decode_batch, decode_fixed
 from terrainctl.io.logs.decode import Decoder
 from terrainctl.io.logs.pointcloud import cloud_points
 from terrainctl.io.logs.records import Channel, RawMessage
-from terrainctl.io.tables import TableWriter
+from terrainctl.io.tables import Repeated, TableWriter
 
 TYPE_MODALITY: dict[str, str] = {
     "geometry_msgs/msg/WrenchStamped": "ft",
@@ -225,11 +225,13 @@ class BulkHandler(Handler):
 
     def _push_batch(self, batch: Batch, log_times: NDArray[np.int64]) -> None:
         n = len(log_times)
+        frames = batch.frame_id or [""] * n
+        same = n > 0 and frames.count(frames[0]) == n
         columns: dict[str, Any] = {
-            "topic": [self.channel.topic] * n,
+            "topic": Repeated(self.channel.topic, n),
             "log_time_ns": log_times,
             "t_ns": batch.stamp_ns if batch.stamp_ns is not None else log_times,
-            "frame_id": batch.frame_id or [""] * n,
+            "frame_id": Repeated(frames[0], n) if same else frames,
         }
         col = 0
         for name in self.COLUMNS[self.modality]:
@@ -263,12 +265,15 @@ class BulkHandler(Handler):
 
 
 def _concat(parts: list[Any]) -> Any:
-    """Concatenate column blocks: numpy when all are arrays, else one Python list."""
+    """Concatenate column blocks: numpy when all are arrays, one :class:`Repeated` when all
+    repeat one string, else one Python list."""
     if all(isinstance(p, np.ndarray) for p in parts):
         return np.concatenate(parts)
+    if all(isinstance(p, Repeated) and p.value == parts[0].value for p in parts):
+        return Repeated(parts[0].value, sum(p.n for p in parts))
     out: list[Any] = []
     for part in parts:
-        out.extend(part.tolist() if isinstance(part, np.ndarray) else part)
+        out.extend(part.tolist() if isinstance(part, np.ndarray | Repeated) else part)
     return out
 
 
