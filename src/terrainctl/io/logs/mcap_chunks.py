@@ -58,11 +58,17 @@ class ChunkRecord:
     uncompressed_crc: int
     compression: str
     data: memoryview
+    data_crc: int | None = None  # zlib.crc32 of ``data``, when read_records computed it
 
 
 def chunk_record(content: bytes) -> ChunkRecord:
     """Parse a Chunk record's content as ``mcap.records.Chunk.read`` does, without copying
     the compressed records (same exceptions on a short record: struct.error, EndOfFile)."""
+    return _chunk_fields(content)[0]
+
+
+def _chunk_fields(content: bytes) -> tuple[ChunkRecord, int]:
+    """:func:`chunk_record` and the offset of its records in ``content``."""
     from mcap.exceptions import EndOfFile
 
     view = memoryview(content)
@@ -79,8 +85,10 @@ def chunk_record(content: bytes) -> ChunkRecord:
     start, end, size = (struct.unpack("<Q", take(8))[0] for _ in range(3))
     crc = struct.unpack("<I", take(4))[0]
     compression = str(take(struct.unpack("<I", take(4))[0]), "utf-8")
-    data = take(struct.unpack("<Q", take(8))[0])
-    return ChunkRecord(start, end, size, crc, compression, data)
+    length = struct.unpack("<Q", take(8))[0]
+    at = pos
+    data = take(length)
+    return ChunkRecord(start, end, size, crc, compression, data), at
 
 
 def decompress(chunk: Any) -> Buffer:
@@ -104,7 +112,10 @@ def decompress(chunk: Any) -> Buffer:
     if len(data) != chunk.uncompressed_size:
         msg = f"chunk decompresses to {len(data)} bytes, header says {chunk.uncompressed_size}"
         raise ValueError(msg)
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+    known = getattr(chunk, "data_crc", None) if chunk.compression == "" else None
+    if chunk.uncompressed_crc and (known if known is not None else zlib.crc32(data)) != (
+        chunk.uncompressed_crc
+    ):
         msg = "chunk CRC mismatch"
         raise ValueError(msg)
     return data
@@ -210,12 +221,14 @@ OP_FOOTER, OP_CHUNK, OP_DATA_END = 0x02, 0x06, 0x0F
 MAGIC = b"\x89MCAP0\r\n"
 
 
-def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
-    """Top-level records of an MCAP stream as (opcode, content), up to the Footer.
+def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes | ChunkRecord]]:
+    """Top-level records of an MCAP stream as (opcode, content), up to the Footer; a Chunk
+    as its :class:`ChunkRecord` (its content bytes when they do not parse).
 
     Checks the leading and trailing magic, record lengths against the file ``size`` and
     the data-section CRC of the DataEnd record. Index records are read but not parsed, so
-    their cost does not grow with one Python object per indexed message.
+    their cost does not grow with one Python object per indexed message. An uncompressed
+    chunk's records are CRC'd once, for both the data-section and the chunk's own CRC.
     """
     if stream.read(8) != MAGIC:
         msg = "no MCAP magic at the start"
@@ -244,6 +257,15 @@ def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
             if expected and expected != crc:
                 msg = "data section CRC mismatch"
                 raise ValueError(msg)
+        elif opcode == OP_CHUNK and (chunk := _crc_chunk(content)) is not None:
+            record, before, after = chunk
+            assert record.data_crc is not None
+            crc = zlib.crc32(before, zlib.crc32(head, crc))
+            crc = crc32_combine(crc, record.data_crc, len(record.data))
+            crc = zlib.crc32(after, crc)
+            pos += 9 + length
+            yield opcode, record
+            continue
         else:
             crc = zlib.crc32(content, zlib.crc32(head, crc))
         pos += 9 + length
@@ -253,6 +275,55 @@ def read_records(stream: Any, size: int) -> Iterator[tuple[int, bytes]]:
                 msg = "no MCAP magic after the footer"
                 raise ValueError(msg)
             return
+
+
+def _crc_chunk(content: bytes) -> tuple[ChunkRecord, memoryview, memoryview] | None:
+    """An uncompressed Chunk with the CRC of its records, and the bytes before and after
+    them; None for a compressed or unparsable one (CRC'd whole, parsed by the caller)."""
+    try:
+        record, at = _chunk_fields(content)
+    except Exception:
+        return None
+    if record.compression != "":
+        return None
+    view = memoryview(content)
+    data_crc = zlib.crc32(record.data)
+    done = ChunkRecord(record.message_start_time, record.message_end_time,
+                       record.uncompressed_size, record.uncompressed_crc, record.compression,
+                       record.data, data_crc)  # fmt: skip
+    return done, view[:at], view[at + len(record.data) :]
+
+
+_CRC_SHIFTS: list[list[int]] = []  # GF(2) operators: append 2**k zero bytes to a CRC-32
+
+
+def _gf2_times(matrix: list[int], vector: int) -> int:
+    out, i = 0, 0
+    while vector:
+        if vector & 1:
+            out ^= matrix[i]
+        vector >>= 1
+        i += 1
+    return out
+
+
+def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
+    """zlib's crc32_combine: the CRC-32 of A + B from crc32(A), crc32(B) and len(B)."""
+    if not _CRC_SHIFTS:
+        one_bit = [0xEDB88320] + [1 << n for n in range(31)]  # shift by one zero bit
+        matrix = one_bit
+        for _ in range(3):  # 8 zero bits: one zero byte
+            matrix = [_gf2_times(matrix, matrix[n]) for n in range(32)]
+        for _ in range(64):
+            _CRC_SHIFTS.append(matrix)
+            matrix = [_gf2_times(matrix, matrix[n]) for n in range(32)]
+    k = 0
+    while len2:
+        if len2 & 1:
+            crc1 = _gf2_times(_CRC_SHIFTS[k], crc1)
+        len2 >>= 1
+        k += 1
+    return crc1 ^ crc2
 
 
 def parse(opcode: int, content: Buffer) -> Any:

@@ -12,12 +12,11 @@ boundary, and re-raised as :class:`~terrainctl.errors.ReaderError` naming the fi
 from __future__ import annotations
 
 import os
-import sqlite3
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Self
+from typing import TYPE_CHECKING, Any, Self
 
 from terrainctl.errors import ReaderError
 from terrainctl.io.logs.formats import Format, detect_format
@@ -27,6 +26,7 @@ from terrainctl.io.logs.mcap_chunks import (
     OP_MESSAGE,
     OP_SCHEMA,
     OP_STATISTICS,
+    ChunkRecord,
     chunk_record,
     decompress,
     message_batch,
@@ -41,6 +41,9 @@ from terrainctl.io.logs.records import (
     channel_ids,
     normalize_msgtype,
 )
+
+if TYPE_CHECKING:
+    import sqlite3
 
 
 class _Base(ABC):
@@ -204,11 +207,13 @@ class McapSource(_Base):
         with self.path.open("rb") as stream:
             size = os.fstat(stream.fileno()).st_size
             for opcode, content in read_records(stream, size):
-                if opcode == OP_CHUNK:
-                    chunk = self._chunk(chunk_record(content), schemas, channels)
+                if isinstance(content, ChunkRecord) or opcode == OP_CHUNK:
+                    record = content if isinstance(content, ChunkRecord) else chunk_record(content)
+                    chunk = self._chunk(record, schemas, channels)
                     if chunk is not None:
                         yield chunk
-                elif opcode == OP_MESSAGE:
+                    continue
+                if opcode == OP_MESSAGE:
                     record = parse(opcode, content)
                     channel = channels.get(record.channel_id)
                     if channel is None:
@@ -291,6 +296,7 @@ class Sqlite3Source(_Base):
     format = Format.SQLITE3
 
     def _items(self) -> Iterator[RawMessage | ChunkMessages]:
+        import sqlite3  # here: only .db3 files need it (start-up of the other formats)
         from urllib.parse import quote
 
         # quoted: %, # and ? are ordinary characters of a file name; read-only, never created
