@@ -16,7 +16,7 @@ from terrainctl.io.logs.mcap_chunks import crc32_combine
 from terrainctl.io.logs.sources import open_source
 
 
-@pytest.mark.parametrize(("n1", "n2"), [(0, 0), (3, 0), (0, 9), (7, 13), (4096, 1), (70_001, 9)])
+@pytest.mark.parametrize(("n1", "n2"), [(0, 0), (3, 0), (0, 9), (7, 13), (4096, 1), (9, 300_001)])
 def test_crc32_combine_equals_zlib(n1: int, n2: int) -> None:
     a, b = os.urandom(n1), os.urandom(n2)
     assert crc32_combine(zlib.crc32(a), zlib.crc32(b), len(b)) == zlib.crc32(a + b)

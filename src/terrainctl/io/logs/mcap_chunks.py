@@ -310,13 +310,13 @@ def _gf2_times(matrix: list[int], vector: int) -> int:
 def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
     """zlib's crc32_combine: the CRC-32 of A + B from crc32(A), crc32(B) and len(B)."""
     if not _CRC_SHIFTS:
-        one_bit = [0xEDB88320] + [1 << n for n in range(31)]  # shift by one zero bit
-        matrix = one_bit
+        matrix = [0xEDB88320] + [1 << n for n in range(31)]  # shift by one zero bit
         for _ in range(3):  # 8 zero bits: one zero byte
             matrix = [_gf2_times(matrix, matrix[n]) for n in range(32)]
-        for _ in range(64):
-            _CRC_SHIFTS.append(matrix)
-            matrix = [_gf2_times(matrix, matrix[n]) for n in range(32)]
+        _CRC_SHIFTS.append(matrix)
+    while len(_CRC_SHIFTS) < len2.bit_length():  # built as far as lengths need (start-up)
+        matrix = _CRC_SHIFTS[-1]
+        _CRC_SHIFTS.append([_gf2_times(matrix, matrix[n]) for n in range(32)])
     k = 0
     while len2:
         if len2 & 1:
