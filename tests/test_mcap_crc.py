@@ -66,3 +66,18 @@ def test_flipped_chunk_header_byte_fails_the_data_section_crc(tmp_path: Path) ->
     path.write_bytes(bytes(data))
     with pytest.raises(ReaderError, match="data section CRC mismatch"):
         _messages(path)
+
+
+@pytest.mark.parametrize("tail", [b"", b"\x05" + struct.pack("<Q", 23) + bytes(23)])
+def test_walk_chunk_with_leading_schema_and_channel_records(tail: bytes) -> None:
+    from terrainctl.io.logs.mcap_chunks import walk_chunk
+
+    def record(opcode: int, body: bytes) -> bytes:
+        return bytes([opcode]) + struct.pack("<Q", len(body)) + body
+
+    lead = record(0x03, b"schema") + record(0x04, b"channel!")
+    messages = b"".join(record(0x05, bytes([i]) * 30) for i in range(50))
+    offsets, others = walk_chunk(lead + messages + tail)  # tail: one shorter Message
+    want = [len(lead) + 39 * i for i in range(50)] + ([len(lead) + len(messages)] if tail else [])
+    assert offsets.tolist() == want
+    assert [(op, bytes(body)) for op, body in others] == [(3, b"schema"), (4, b"channel!")]

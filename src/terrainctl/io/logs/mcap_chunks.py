@@ -188,6 +188,10 @@ def walk_chunk(buf: Buffer) -> tuple[NDArray[np.int64], list[tuple[int, Buffer]]
             msg = "chunk record runs past the chunk end"
             raise ValueError(msg)
         if opcode == OP_MESSAGE:
+            if not found:  # the rest may be uniform (Schema / Channel records lead a chunk)
+                rest = _uniform_offsets(memoryview(buf)[pos:])
+                if rest is not None:
+                    return rest + pos, others
             found.append(pos)
         elif opcode in (OP_SCHEMA, OP_CHANNEL):
             others.append((opcode, buf[pos + 9 : pos + 9 + length]))
