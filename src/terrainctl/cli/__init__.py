@@ -32,11 +32,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from terrainctl import __version__
+from terrainctl.cli._coerce import install as _install_plain_coercion
 from terrainctl.errors import IngestFailuresError, InternalError, TerrainctlError
 
 if TYPE_CHECKING:
     from terrainctl.execution import Executor
 
+_install_plain_coercion()  # plain option values without pydantic (start-up time)
 app = typer.Typer(
     name="terrainctl",
     help="Terrain classifiers and a terrain-aware gait supervisor from robot sensor logs.",
@@ -227,7 +229,9 @@ def ingest(
     Writes one Parquet table per modality and recording under OUTPUT/<modality>/ and
     OUTPUT/recordings.parquet with per-topic message counts checked against each file's index.
     """
-    from terrainctl.io.dataset import parse_topic_overrides
+    from terrainctl.io.dataset import hash_ahead, parse_topic_overrides
+
+    hash_ahead(dataset)  # one log: its sha256 overlaps the imports below (numpy, pyarrow)
     from terrainctl.io.logs.routing import TOPIC_MODALITIES
     from terrainctl.stages.ingest import ingest as run_ingest
 
