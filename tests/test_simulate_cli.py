@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from terrainctl.io.dataset import validate
+from terrainctl.io.documents import validate
 from terrainctl.io.probs import ProbTable, write_probs
 
 from .learn_tables import invoke

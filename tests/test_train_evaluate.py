@@ -19,7 +19,7 @@ import pytest
 
 from terrainctl.core.models import MODELS, build_pipeline
 from terrainctl.errors import ModelError
-from terrainctl.io.dataset import validate
+from terrainctl.io.documents import validate
 from terrainctl.io.feature_tables import names_sha256
 from terrainctl.io.model_store import card_path, load_model, save_model
 from terrainctl.io.probs import read_probs

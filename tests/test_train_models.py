@@ -15,7 +15,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from terrainctl.core.model_selection import _coarse, _neighbours, cv_splits, out_of_fold, select
 from terrainctl.core.models import MODELS, ModelSpec, build_pipeline
 from terrainctl.errors import ConfigError
-from terrainctl.io.dataset import validate
+from terrainctl.io.documents import validate
 from terrainctl.io.model_store import load_model
 from terrainctl.io.probs import ProbTable, read_probs, write_probs
 from terrainctl.stages import train

@@ -14,7 +14,7 @@ from typing import Any
 from terrainctl.core.locomotion import LocomotionChart
 from terrainctl.core.supervisor import Supervisor
 from terrainctl.errors import OutputError
-from terrainctl.io.dataset import read_document, validate
+from terrainctl.io.documents import read_document, validate
 from terrainctl.io.tables import atomic_path, write_bytes_atomic
 
 # a DOT drawing above this many transitions is unreadable and slow to lay out

@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import json
-import tomllib
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import Any
 
-from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
+from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.documents import read_toml, validate
 from terrainctl.io.logs.decode import ROS2_DISTROS
 from terrainctl.io.logs.formats import LOG_SUFFIXES, sniff_format
 
@@ -52,75 +50,6 @@ class DatasetConfig:
     parquet_columns: dict[str, str] = field(default_factory=dict)
 
 
-def schema_dir() -> Path:
-    """Where the JSON Schemas live: inside the installed package, or the repo's ``schemas/``."""
-    packaged = Path(__file__).resolve().parent.parent / "schemas"
-    if packaged.is_dir():
-        return packaged
-    return Path(__file__).resolve().parents[3] / "schemas"
-
-
-@cache
-def load_schema(name: str) -> dict[str, Any]:
-    """The JSON Schema ``schemas/<name>.schema.json``."""
-    schema: dict[str, Any] = json.loads((schema_dir() / f"{name}.schema.json").read_text())
-    return schema
-
-
-def validate(document: Any, schema_name: str, where: Path) -> None:
-    """Raise ConfigError naming the file and the first offending value."""
-    import jsonschema  # ~0.2 s of imports: only when a document is read
-
-    validator = jsonschema.Draft202012Validator(load_schema(schema_name))
-    errors = sorted(validator.iter_errors(document), key=lambda e: list(e.absolute_path))
-    if errors:
-        err = errors[0]
-        at = "/".join(str(p) for p in err.absolute_path) or "(top level)"
-        msg = f"{where}: {at}: {err.message} (see schemas/{schema_name}.schema.json)"
-        raise ConfigError(msg)
-
-
-def read_document(
-    path: Path,
-    schema_name: str | None,
-    what: str,
-    *,
-    label: str | None = None,
-    missing: str | None = None,
-    error: type[TerrainctlError] = ConfigError,
-    toml: bool | None = None,
-) -> dict[str, Any]:
-    """A JSON or TOML file (``toml``, else by suffix), validated against its schema.
-
-    Errors name ``label`` (default: the path) and ``what`` the file should have been;
-    ``missing`` is the message (with its fix) for a file that does not exist.
-    """
-    where = label or str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-        is_toml = path.suffix == ".toml" if toml is None else toml
-        doc = tomllib.loads(text) if is_toml else json.loads(text)
-    except FileNotFoundError:
-        raise error(missing or f"{where}: no such file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
-        msg = f"{where}: not a readable {what} ({err})"
-        raise error(msg) from None
-    if not isinstance(doc, dict):
-        msg = f"{where}: not a {what} (expected an object at the top level)"
-        raise error(msg)
-    if schema_name is not None:
-        validate(doc, schema_name, path)
-    return doc
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        msg = f"{path}: not valid TOML ({err})"
-        raise ConfigError(msg) from None
-
-
 def load_config(
     root: Path, overrides: dict[str, str] | None = None, ros_distro: str | None = None
 ) -> DatasetConfig:
@@ -129,7 +58,7 @@ def load_config(
     doc: dict[str, Any] = {}
     path = root / "terrainctl.toml"
     if root.is_dir() and path.is_file():
-        doc = _read_toml(path)
+        doc = read_toml(path)
         validate(doc, "config", path)
     topics = dict(doc.get("topics", {}))
     topics.update(overrides or {})
@@ -271,7 +200,7 @@ def _walk_logs(directory: Path) -> list[Path]:
 
 
 def _manifest_toml(path: Path) -> list[dict[str, Any]]:
-    doc = _read_toml(path)
+    doc = read_toml(path)
     validate(doc, "manifest", path)
     return list(doc["recordings"])
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from terrainctl.errors import ModelError
-from terrainctl.io.dataset import read_document, validate
+from terrainctl.io.documents import read_document, validate
 from terrainctl.io.tables import write_bytes_atomic
 
 # types terrainctl's pipelines contain that skops does not trust by default

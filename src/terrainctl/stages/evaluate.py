@@ -17,7 +17,7 @@ from terrainctl import __version__
 from terrainctl.core.calibration import expected_calibration_error
 from terrainctl.core.metrics import GATED, check_gates, compare_baseline, score
 from terrainctl.errors import ConfigError, DatasetError, ModelError
-from terrainctl.io.dataset import read_document, validate
+from terrainctl.io.documents import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
 from terrainctl.io.model_store import card_path, load_model, read_card
 from terrainctl.io.probs import ProbTable, read_probs, write_probs

@@ -32,7 +32,8 @@ from terrainctl.errors import (
 from terrainctl.features.blocks import FeatureBlock
 from terrainctl.features.registry import EXTRACTORS, MULTICHANNEL, Extractor, resolve
 from terrainctl.io.capture_reader import check_tables, read_recording, read_recordings
-from terrainctl.io.dataset import content_sha256, read_document
+from terrainctl.io.dataset import content_sha256
+from terrainctl.io.documents import read_document
 from terrainctl.io.feature_tables import KEY_COLUMNS, names_sha256
 from terrainctl.io.tables import write_table_atomic
 

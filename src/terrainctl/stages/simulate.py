@@ -24,7 +24,7 @@ import pyarrow as pa
 from terrainctl.core.supervisor import Supervisor
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.controller_store import read_controller
-from terrainctl.io.dataset import read_document
+from terrainctl.io.documents import read_document
 from terrainctl.io.tables import write_table_atomic
 
 if TYPE_CHECKING:

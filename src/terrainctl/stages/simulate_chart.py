@@ -59,7 +59,7 @@ def _route_rows(captures: Path) -> list[dict[str, Any]]:
 
 def operator_script(path: Path) -> list[float]:
     """The ``at_s`` of a route file's ``[[operator]]`` events, sorted (schema ``route``)."""
-    from terrainctl.io.dataset import read_document
+    from terrainctl.io.documents import read_document
 
     doc = read_document(path, "route", "route TOML file", toml=True)
     if "segment" in doc:
