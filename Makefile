@@ -30,7 +30,7 @@ demo: $(STAMP)
 	mkdir -p demo-out && : > $(DEMO_TIMES)
 	$(TIMED) ingest fixtures/dataset -o demo-out/fixtures/captures --force
 	for preset in $(PRESETS); do \
-	  $(TIMED) synth-dataset demo-out/$$preset/logs --preset $$preset --scale small && \
+	  $(TIMED) synth-dataset -o demo-out/$$preset/logs --preset $$preset --scale small && \
 	  $(TIMED) ingest demo-out/$$preset/logs -o demo-out/$$preset/captures && \
 	  $(TIMED) features demo-out/$$preset/captures -o demo-out/$$preset/features \
 	    $$(case $$preset in gait-grid) echo --extractor accel-trial;; \

@@ -12,7 +12,7 @@ REPEATS=${REPEATS:-50}
 CV=${CV:-stratified}   # the seed's random splits; CV=grouped holds whole runs out
 
 [ -f "$B/captures/recordings.parquet" ] || {
-  $T synth-dataset "$B/logs" --preset bounce5 --scale paper >/dev/null
+  $T synth-dataset -o "$B/logs" --preset bounce5 --scale paper >/dev/null
   $T ingest "$B/logs" -o "$B/captures" >/dev/null
 }
 for space in raw fft_all fft_seg; do

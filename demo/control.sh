@@ -11,7 +11,7 @@ H=$OUT/hybrid5
 
 echo
 echo "== seed 000 §5: acceleration grid (12 terrains x 2 lift x 7 lowering speeds) -> supervisor"
-$T synth-dataset "$G/logs" --preset gait-grid --scale paper >/dev/null
+$T synth-dataset -o "$G/logs" --preset gait-grid --scale paper >/dev/null
 $T ingest "$G/logs" -o "$G/captures" >/dev/null
 $T features "$G/captures" -o "$G/features" --extractor accel-trial >/dev/null
 $T synth-controller "$G/features/accel-trial.parquet" -o "$G/controller" --lift 0.8 --events grouped

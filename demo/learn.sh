@@ -9,7 +9,7 @@ OUT=${DEMO_OUT:-demo-out}
 W=$OUT/walas12-${WALAS12_SCALE:-paper}
 
 # seed 000: the walas12 world at the paper's counts (42 steps, 84 patches per terrain)
-$T synth-dataset "$W/logs" --preset walas12 --scale "${WALAS12_SCALE:-paper}" >/dev/null
+$T synth-dataset -o "$W/logs" --preset walas12 --scale "${WALAS12_SCALE:-paper}" >/dev/null
 $T ingest "$W/logs" -o "$W/captures" >/dev/null
 $T features "$W/captures" -o "$W/features" --jobs 2 \
   --extractor tactile-stats --extractor tactile-fft --extractor tactile-stats+fft \

@@ -154,7 +154,7 @@ def test_hybrid5_route_replay_end_to_end(tmp_path: Path) -> None:
     """
     logs, cap, feat = tmp_path / "logs", tmp_path / "cap", tmp_path / "feat"
     for args in (
-        ("synth-dataset", logs, "--preset", "hybrid5"),
+        ("synth-dataset", "-o", logs, "--preset", "hybrid5"),
         ("ingest", logs, "-o", cap),
         ("features", cap, "-o", feat, "--extractor", "depth-quadtree"),
         (

@@ -10,7 +10,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import KeepGoingRaw, app, json_out, out
+from terrainctl.cli.app import KeepGoingRaw, app, json_out, out
 
 
 @app.command("synth-controller")

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
+from terrainctl.cli.app import app, json_out, out
 
 
 @app.command()

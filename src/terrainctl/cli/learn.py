@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from terrainctl.cli import (
+from terrainctl.cli.app import (
     KeepGoingRaw,
     app,
     err,

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import SCHEDULER_HELP, app, err, executor_for, json_out, out
+from terrainctl.cli.app import SCHEDULER_HELP, app, err, executor_for, json_out, out
 
 
 def parse_windows(text: str | None, kind: str) -> list[int] | None:

@@ -18,6 +18,7 @@ from terrainctl.features.inputs import (
     RecordingData,
     Signal,
 )
+from terrainctl.io.cache import cache_dir, captures_cache
 from terrainctl.io.tables import confidence_array, row_array
 
 SIGNAL_COLUMNS = {
@@ -183,11 +184,13 @@ def read_recording(captures: Path, row: dict[str, Any], needs: tuple[str, ...]) 
 
 
 def find_captures(table: Path, explicit: Path | None, why: str) -> Path:
-    """The captures a feature table was made from: ``explicit``, else ``.captures`` beside
-    it (the features cache) or ``../captures``; ``why`` says what needs them."""
+    """The captures a feature table was made from: ``explicit``, else the cache's captures
+    beside it (``features`` given a raw dataset) or ``../captures`` (also the cache's, for
+    a table of the cache's ``features/``); ``why`` says what needs them."""
     if explicit is not None:
         return explicit
-    for guess in (table.parent / ".captures", table.parent.parent / "captures"):
+    beside = captures_cache(cache_dir(table.parent))
+    for guess in (beside, table.parent.parent / "captures"):
         if (guess / "recordings.parquet").is_file():
             return guess
     msg = f"{table}: {why} are in the captures' manifest params; pass --captures CAPTURES_DIR"

@@ -17,6 +17,7 @@ from terrainctl import __version__
 from terrainctl.core.calibration import expected_calibration_error
 from terrainctl.core.metrics import GATED, check_gates, compare_baseline, score
 from terrainctl.errors import ConfigError, DatasetError, ModelError
+from terrainctl.io.cache import cache_dir
 from terrainctl.io.documents import read_document, validate
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, find_nan
 from terrainctl.io.model_store import card_path, load_model, read_card
@@ -77,11 +78,11 @@ def predict_probs(
     extractors = [t["extractor"] for t in card["features"]["tables"]]
     params = {t["extractor"]: t["params"] for t in card["features"]["tables"]}
     table = load_sources(
-        sources, extractors=extractors, params=params, cache=model_path.parent / ".terrainctl-cache"
+        sources, extractors=extractors, params=params, cache=cache_dir(model_path.parent)
     )
     _check_card(card, table, model_path)
     if card.get("label_with") and relabel:
-        cache = model_path.parent / ".terrainctl-cache"
+        cache = cache_dir(model_path.parent)
         table = with_params(table, card["label_with"], captures, sources[0], cache)
     if (problem := find_nan(table)) is not None:
         msg = f"{problem}; drop those samples or fix the extractor's input"

@@ -26,7 +26,6 @@ from terrainctl.errors import (
     ConfigError,
     DatasetError,
     FeatureError,
-    IngestFailuresError,
     OutputError,
 )
 from terrainctl.features.blocks import FeatureBlock
@@ -78,6 +77,7 @@ class ExtractorSummary:
     features: int = 0
     dropped: Counter[str] = field(default_factory=Counter)
     skipped: list[dict[str, str]] = field(default_factory=list)  # failed at ingest
+    unchanged: bool = False  # an up-to-date table kept as it was (``reuse``)
 
 
 def load_params(path: Path | None) -> dict[str, dict[str, Any]]:
@@ -220,29 +220,7 @@ def _cached(path: Path, name: str, meta: dict[str, str]) -> ExtractorSummary | N
     rows = pq.read_metadata(path).num_rows
     names = [n for n in schema.names if n not in KEY_COLUMNS]
     recordings = pq.read_table(path, columns=["recording_id"]).column(0).unique()
-    return ExtractorSummary(name, path, len(recordings), rows, len(names))
-
-
-def ensure_captures(
-    source: Path, out: Path, *, keep_going: bool = False, executor: Executor | None = None
-) -> Path:
-    """``source`` if it holds captures, else ingest the dataset into ``out/.captures``.
-
-    The cache is an ordinary captures folder: a re-run ingests only what changed. A
-    recording that fails to ingest raises IngestFailuresError (every failure, one line each)
-    unless ``keep_going``; its row then stays in the cache's recordings.parquet, and the
-    feature tables made from it list it as skipped.
-    """
-    if (source / "recordings.parquet").is_file():
-        return source
-    from terrainctl.stages.ingest import ingest
-
-    cache = out / ".captures"
-    summary = ingest(source, cache, keep_going=True, executor=executor)
-    if summary.failed and not keep_going:
-        lines = [str(row["error"]) for row in summary.failed]
-        raise IngestFailuresError(lines, "fix them, or pass --keep-going to go on without them")
-    return cache
+    return ExtractorSummary(name, path, len(recordings), rows, len(names), unchanged=True)
 
 
 def skipped_recordings(captures: Path) -> list[dict[str, str]]:

@@ -19,6 +19,7 @@ from terrainctl import __version__
 from terrainctl.core.supervisor import SpeedTable, Supervisor, build_supervisor, speed_tables
 from terrainctl.core.supervisor_des import Synthesis, synthesise
 from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.cache import cache_dir, features_cache
 from terrainctl.io.controller_store import DOT_LIMIT, write_controller_json, write_generator
 from terrainctl.io.feature_tables import FeatureTable, read_feature_table
 
@@ -56,10 +57,13 @@ def load_trials(
         table = read_feature_table(source)
         captures = find_captures(source, captures, "the trials' v_lift / v_down")
     else:
-        from terrainctl.stages.features import ensure_captures, extract_features
+        from terrainctl.stages._inputs import captures_of
+        from terrainctl.stages.features import extract_features
 
-        captures = ensure_captures(source, cache, keep_going=keep_going)
-        summary = extract_features(captures, cache, extractors=["accel-trial"], reuse=True)
+        captures = captures_of(source, cache, keep_going=keep_going)
+        summary = extract_features(
+            captures, features_cache(cache), extractors=["accel-trial"], reuse=True
+        )
         table = read_feature_table(summary[0].path)
     if table.sources[0].extractor != "accel-trial":
         msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
@@ -111,7 +115,7 @@ def synth_controller(
         msg = f"--axis {axis!r}: use x, y or z"
         raise ConfigError(msg)
     trials = load_trials(
-        source, axis=axis, captures=captures, cache=out / ".cache", keep_going=keep_going
+        source, axis=axis, captures=captures, cache=cache_dir(out), keep_going=keep_going
     )
     tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
     chosen = next((t for v, t in tables.items() if np.isclose(v, lift)), None)

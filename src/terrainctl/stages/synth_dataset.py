@@ -1,41 +1,56 @@
-"""``terrainctl synth-dataset``: a preset of the simulated world → log files + manifest."""
+"""``terrainctl synth-dataset``: a preset of the simulated world → log files + manifest.
+
+A run writes ``OUT/.terrainctl-cache/synth-dataset.json`` last: what it recorded (preset,
+seed, scale, format, options, terrainctl version) and each file with its size. A re-run
+with the same request keeps an up-to-date folder as it is (unless ``force``); a killed
+run left no stamp, so the next one records again.
+"""
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
-from terrainctl.errors import ConfigError
+from terrainctl import __version__
+from terrainctl.errors import ConfigError, OutputError
+from terrainctl.io.cache import cache_dir
 from terrainctl.io.synth_writer import FORMATS, write_manifest, write_recording
 from terrainctl.synthetic import PRESETS, SCALES, SynthRecording, load_preset
+
+STAMP = "synth-dataset.json"
 
 
 @dataclass
 class SynthSummary:
-    """What one run wrote: per recording its file, label, split and message count."""
+    """What one run wrote: per recording its file, label, split and message count.
+
+    ``unchanged``: the folder was up to date and kept as it was."""
 
     out: Path
     preset: str
     files: list[dict[str, object]] = field(default_factory=list)
     manifest: Path | None = None
+    unchanged: bool = False
 
 
-def synth_dataset(
-    out: Path,
-    *,
-    preset: str,
-    seed: int = 0,
-    scale: str = "small",
-    fmt: str = "mcap",
-    on_recording: Callable[[SynthRecording, Path], None] | None = None,
-    cycles_per_run: int | None = None,
-    runs: int | None = None,
-) -> SynthSummary:
-    """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them.
+@dataclass(frozen=True)
+class SynthRequest:
+    """What to record; two runs with equal requests write the same bytes."""
 
-    ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
-    and gait, instead of the scale's."""
+    preset: str
+    seed: int
+    scale: str
+    fmt: str
+    options: dict[str, int]  # bounce5's cycles_per_run / runs, when given
+
+
+def _checked(preset: str, seed: int, scale: str, fmt: str,
+             options: dict[str, int | None]) -> SynthRequest:  # fmt: skip
+    """The request, or ConfigError naming the option and the values it takes."""
     if preset not in PRESETS:
         msg = f"--preset {preset!r}: unknown (available: {', '.join(sorted(PRESETS))})"
         raise ConfigError(msg)
@@ -45,24 +60,62 @@ def synth_dataset(
     if fmt not in FORMATS:
         msg = f"--format {fmt!r}: use one of {', '.join(FORMATS)}"
         raise ConfigError(msg)
-    options = {
-        k: v for k, v in (("cycles_per_run", cycles_per_run), ("runs", runs)) if v is not None
-    }
-    if options and preset != "bounce5":
-        flags = ", ".join("--" + k.replace("_", "-") for k in options)
+    given = {k: v for k, v in options.items() if v is not None}
+    if given and preset != "bounce5":
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
         msg = f"{flags}: only preset bounce5 records runs of gait cycles (not {preset!r})"
         raise ConfigError(msg)
-    bad = [f"--{k.replace('_', '-')} {v}" for k, v in options.items() if v < 1]
+    bad = [f"--{k.replace('_', '-')} {v}" for k, v in given.items() if v < 1]
     if bad:
         msg = f"{bad[0]}: must be at least 1"
         raise ConfigError(msg)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = SynthSummary(out, preset)
+    return SynthRequest(preset, seed, scale, fmt, given)
+
+
+def _stamp_doc(request: SynthRequest, summary: SynthSummary) -> dict[str, Any]:
+    sizes = {str(e["file"]): _size(summary.out / str(e["file"])) for e in summary.files}
+    return {"request": asdict(request), "terrainctl_version": __version__,
+            "files": summary.files, "sizes": sizes}  # fmt: skip
+
+
+def _size(path: Path) -> int:
+    """Bytes of a log file or of every file of a bag directory."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in sorted(path.rglob("*")) if p.is_file())
+    return path.stat().st_size
+
+
+def _up_to_date(out: Path, request: SynthRequest) -> SynthSummary | None:
+    """The summary of the run that wrote ``out`` for ``request``, if nothing changed since."""
+    stamp = cache_dir(out) / STAMP
+    try:
+        doc = json.loads(stamp.read_text(encoding="utf-8"))
+        same = (doc["request"] == asdict(request) and doc["terrainctl_version"] == __version__
+                and (out / "manifest.toml").is_file()
+                and all(_size(out / f) == n for f, n in doc["sizes"].items()))  # fmt: skip
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # no stamp, an unreadable one or a file gone: record again
+    if not same:
+        return None
+    return SynthSummary(out, request.preset, doc["files"], out / "manifest.toml", unchanged=True)
+
+
+OnRecording = Callable[[SynthRecording, Path], None]
+
+
+def _record(request: SynthRequest, out: Path, on_recording: OnRecording | None) -> SynthSummary:
+    """Write every recording of the request and the manifest listing them."""
+    summary = SynthSummary(out, request.preset)
     written: list[tuple[Path, SynthRecording]] = []
-    generate = load_preset(preset)
-    recordings = generate(seed, scale, **options) if options else generate(seed, scale)
+    generate = load_preset(request.preset)
+    options = request.options
+    recordings = (
+        generate(request.seed, request.scale, **options)
+        if options
+        else generate(request.seed, request.scale)
+    )
     for rec in recordings:
-        path = write_recording(rec, out, fmt)
+        path = write_recording(rec, out, request.fmt)
         written.append((path, rec))
         summary.files.append(
             {
@@ -76,4 +129,44 @@ def synth_dataset(
         if on_recording is not None:
             on_recording(rec, path)
     summary.manifest = write_manifest(out, written)
+    return summary
+
+
+def _write_stamp(path: Path, doc: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def synth_dataset(
+    out: Path,
+    *,
+    preset: str,
+    seed: int = 0,
+    scale: str = "small",
+    fmt: str = "mcap",
+    on_recording: OnRecording | None = None,
+    cycles_per_run: int | None = None,
+    runs: int | None = None,
+    force: bool = False,
+) -> SynthSummary:
+    """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them.
+
+    ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
+    and gait, instead of the scale's. A folder this request already wrote is kept as it is
+    (``unchanged``) unless ``force``."""
+    options = {"cycles_per_run": cycles_per_run, "runs": runs}
+    request = _checked(preset, seed, scale, fmt, options)
+    if not force and (kept := _up_to_date(out, request)) is not None:
+        return kept
+    stamp = cache_dir(out) / STAMP
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stamp.unlink(missing_ok=True)  # a run killed from here on leaves no stamp
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise OutputError(f"{out}: cannot be written ({reason}); choose another -o") from None
+    summary = _record(request, out, on_recording)
+    _write_stamp(stamp, _stamp_doc(request, summary))
     return summary

@@ -32,6 +32,7 @@ from terrainctl.core.model_selection import (
 from terrainctl.core.models import AUTO_PORTFOLIO, ModelSpec, model_spec
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.execution import fold_parallelism
+from terrainctl.io.cache import cache_dir, captures_cache, features_cache
 from terrainctl.io.feature_tables import (
     KEY_COLUMNS,
     FeatureTable,
@@ -106,10 +107,13 @@ def _from_directory(
             msg = f"{source}: no {missing[0]}.parquet; compute it with `terrainctl features`"
             raise DatasetError(msg)
         return [read_feature_table(source / f"{e}.parquet") for e in extractors]
-    from terrainctl.stages.features import ensure_captures, extract_features
+    from terrainctl.stages._inputs import captures_of
+    from terrainctl.stages.features import extract_features
 
-    captures = ensure_captures(source, cache, keep_going=keep_going)
-    summaries = extract_features(captures, cache, extractors=extractors, params=params, reuse=True)
+    captures = captures_of(source, cache, keep_going=keep_going)
+    summaries = extract_features(
+        captures, features_cache(cache), extractors=extractors, params=params, reuse=True
+    )
     return [read_feature_table(s.path) for s in summaries]
 
 
@@ -119,8 +123,8 @@ def relabel(
     """Labels ``<label>/<params[key]>`` from each recording's manifest params."""
     from terrainctl.io.capture_reader import find_captures, recording_params
 
-    if captures is None and (cache / ".captures" / "recordings.parquet").is_file():
-        captures = cache / ".captures"
+    if captures is None and (captures_cache(cache) / "recordings.parquet").is_file():
+        captures = captures_cache(cache)
     where = find_captures(source, captures, f"the {key!r} of each recording")
     params = recording_params(where)
     labels = []
@@ -290,7 +294,7 @@ def train(
     ``<label>/<params[label_with]>`` (e.g. terrain × gait, seed 001 Table IV).
     """
     spec = None if model == "auto" else model_spec(model)
-    cache = output.parent / ".terrainctl-cache"
+    cache = cache_dir(output.parent)
     table = load_sources(sources, extractors=extractors, cache=cache, keep_going=keep_going)
     if label_with is not None:
         table = relabel(table, label_with, captures, sources[0], cache)

@@ -24,6 +24,13 @@ PRESETS: dict[str, str] = {
     "hybrid5": "terrainctl.synthetic.hybrid5:generate",
     "walas12": "terrainctl.synthetic.walas12:generate",
 }
+# preset name → what it records, one line (``synth-dataset --help`` lists them)
+PRESET_HELP: dict[str, str] = {
+    "bounce5": "TerminatorBot's swimming gait over five terrains, one camera (seed 001)",
+    "gait-grid": "a hexapod's gait-speed grid over 12 terrains, IMU + gait events (seed 000 §5)",
+    "hybrid5": "DS325 depth scans of five terrains from a wheeled/legged quadruped (seed 002)",
+    "walas12": "12 terrains seen by a foot F/T sensor and a Kinect (seed 000)",
+}
 
 
 def load_preset(name: str) -> Preset:
@@ -33,4 +40,4 @@ def load_preset(name: str) -> Preset:
     return preset
 
 
-__all__ = ["PRESETS", "SCALES", "Preset", "Stream", "SynthRecording", "load_preset"]
+__all__ = ["PRESETS", "PRESET_HELP", "SCALES", "Preset", "Stream", "SynthRecording", "load_preset"]
