@@ -125,7 +125,7 @@ def train(
         typer.Option(
             "--scheduler",
             help="Fit the folds on Dask (joblib's dask backend): tcp://HOST:PORT or local:N "
-            "[env: TERRAINCTL_SCHEDULER].",
+            "\\[env: TERRAINCTL_SCHEDULER].",
         ),
     ] = None,
     repeat: Annotated[

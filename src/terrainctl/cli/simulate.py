@@ -102,7 +102,7 @@ def simulate(
 
     With a locomotion chart (synth-controller --chart hybrid5) the route is the recorded
     one in --captures, classified frame by frame by --model on --features; stop is left
-    by the operator's event, scripted by a --route file's [[operator]] at_s entries (else
+    by the operator's event, scripted by a --route file's \\[\\[operator]] at_s entries (else
     the operator returns control once the robot is off Nontraversable ground).
     """
     from terrainctl.errors import ConfigError
