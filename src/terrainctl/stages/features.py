@@ -263,40 +263,13 @@ def extract_features(
                 window_s=window_s, hop_s=hop_s, on_extractor=on_extractor, reuse=reuse,
                 executor=local, on_recording=on_recording,
             )  # fmt: skip
-    from terrainctl.execution import ordered
-
-    rows = [r for r in read_recordings(captures) if r["error"] is None]
-    if not rows:
-        msg = f"{captures}: no recording was ingested without error; nothing to extract"
-        raise DatasetError(msg)
-    for row in rows:
-        check_tables(captures, row)  # a table lost since ingest is an error, never a silent drop
-    skipped = skipped_recordings(captures)
-    try:  # an output that cannot be made fails before any work is done
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        reason = err.strerror or type(err).__name__
-        raise OutputError(f"{out}: cannot be created ({reason}); choose another output") from None
+    rows, skipped = _ingested(captures)
+    _make_output(out)
     inputs = content_sha256(captures / "recordings.parquet")
-    windows: dict[str, Any] = {}
-    if window_s is not None or hop_s is not None:
-        windows["segmentation"] = "window"
-    if window_s is not None:
-        windows["window_s"] = window_s
-        windows["hop_s"] = window_s
-    if hop_s is not None:
-        windows["hop_s"] = hop_s
+    windows = _windows(window_s, hop_s)
     summaries = []
     for job in plan(extractors, rows, modalities=modalities, params=params):
-        overrides = {**(params or {}).get(job.extractor, {}), **job.params}
-        if job.extractor in MULTICHANNEL:
-            overrides.update(windows)
-        try:
-            extractor, merged = resolve(job.extractor, overrides)
-        except KeyError as err:
-            raise ConfigError(str(err.args[0])) from None
-        if merged.get("segmentation") == "window" and merged["hop_s"] <= 0:
-            raise ConfigError(f"{job.table}: hop {merged['hop_s']} s must be positive")
+        extractor, merged = _resolved(job, params, windows)
         path = out / f"{job.table}.parquet"
         meta = {
             "terrainctl.extractor": job.extractor,
@@ -310,29 +283,109 @@ def extract_features(
             continue
         if on_extractor is not None:
             on_extractor(job.table, len(rows))
-        calls = [(captures.absolute(), row, extractor, merged) for row in rows]  # for workers
-        done = None if on_recording is None else (lambda _: on_recording())
-        blocks: list[FeatureBlock] = list(ordered(executor, _run_one, calls, on_done=done))
-        if extractor.finish is not None:
-            has_train = any(r["split"] == "train" for r in rows)
-            fit = [r["split"] == "train" or not has_train for r in rows]
-            try:
-                blocks = extractor.finish(blocks, fit, merged)
-            except (ValueError, KeyError) as err:
-                raise FeatureError(f"extractor {extractor.name}: {err}") from None
-        names = blocks[0].names if blocks else []
-        used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
-        table = _table([b for b, _ in used], [r for _, r in used], names)
-        summary = ExtractorSummary(job.table, path, len(used), table.num_rows, len(names))
-        summary.skipped = skipped
-        for block in blocks:
-            summary.dropped.update(block.dropped)
-        if table.num_rows == 0:
-            raise _nothing_written(job, merged.get("modality"), len(rows), summary.dropped,
-                                   _present(rows))  # fmt: skip
-        meta["terrainctl.feature_names_sha256"] = names_sha256(names)
-        meta["terrainctl.version"] = __version__
-        meta["terrainctl.skipped_recordings"] = json.dumps(skipped, sort_keys=True)
-        write_table_atomic(table.replace_schema_metadata(meta), path)
+        blocks = _blocks(captures, rows, extractor, merged, executor, on_recording)
+        summary = _write(job, blocks, rows, path, meta, merged, skipped)
         summaries.append(summary)
     return summaries
+
+
+def _ingested(captures: Path) -> tuple[list[dict[str, Any]], list[dict[str, str]]]:
+    """The recordings ingested without error (all their tables present), and the others."""
+    rows = [r for r in read_recordings(captures) if r["error"] is None]
+    if not rows:
+        msg = f"{captures}: no recording was ingested without error; nothing to extract"
+        raise DatasetError(msg)
+    for row in rows:
+        check_tables(captures, row)  # a table lost since ingest is an error, never a silent drop
+    return rows, skipped_recordings(captures)
+
+
+def _make_output(out: Path) -> None:
+    """``out`` made before any work is done, or OutputError."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise OutputError(f"{out}: cannot be created ({reason}); choose another output") from None
+
+
+def _windows(window_s: float | None, hop_s: float | None) -> dict[str, Any]:
+    """The multichannel extractors' parameters of ``--window`` / ``--hop``."""
+    windows: dict[str, Any] = {}
+    if window_s is not None or hop_s is not None:
+        windows["segmentation"] = "window"
+    if window_s is not None:
+        windows["window_s"] = window_s
+        windows["hop_s"] = window_s
+    if hop_s is not None:
+        windows["hop_s"] = hop_s
+    return windows
+
+
+def _resolved(
+    job: Job, params: dict[str, dict[str, Any]] | None, windows: dict[str, Any]
+) -> tuple[Extractor, dict[str, Any]]:
+    """The job's extractor and its parameters: defaults < features.toml < job < windows."""
+    overrides = {**(params or {}).get(job.extractor, {}), **job.params}
+    if job.extractor in MULTICHANNEL:
+        overrides.update(windows)
+    try:
+        extractor, merged = resolve(job.extractor, overrides)
+    except KeyError as err:
+        raise ConfigError(str(err.args[0])) from None
+    if merged.get("segmentation") == "window" and merged["hop_s"] <= 0:
+        raise ConfigError(f"{job.table}: hop {merged['hop_s']} s must be positive")
+    return extractor, merged
+
+
+def _blocks(
+    captures: Path,
+    rows: list[dict[str, Any]],
+    extractor: Extractor,
+    merged: dict[str, Any],
+    executor: Executor,
+    on_recording: Callable[[], None] | None,
+) -> list[FeatureBlock]:
+    """One block per recording (in recording order), then the extractor's ``finish``."""
+    from terrainctl.execution import ordered
+
+    calls = [(captures.absolute(), row, extractor, merged) for row in rows]  # for workers
+    done = None if on_recording is None else (lambda _: on_recording())
+    blocks: list[FeatureBlock] = list(ordered(executor, _run_one, calls, on_done=done))
+    if extractor.finish is None:
+        return blocks
+    has_train = any(r["split"] == "train" for r in rows)
+    fit = [r["split"] == "train" or not has_train for r in rows]
+    try:
+        return extractor.finish(blocks, fit, merged)
+    except (ValueError, KeyError) as err:
+        raise FeatureError(f"extractor {extractor.name}: {err}") from None
+
+
+def _write(
+    job: Job,
+    blocks: list[FeatureBlock],
+    rows: list[dict[str, Any]],
+    path: Path,
+    meta: dict[str, str],
+    merged: dict[str, Any],
+    skipped: list[dict[str, str]],
+) -> ExtractorSummary:
+    """The job's table written (with its metadata), or the error of a table with no sample."""
+    names = blocks[0].names if blocks else []
+    used = [(b, r) for b, r in zip(blocks, rows, strict=True) if len(b.ordinals) or b.dropped]
+    table = _table([b for b, _ in used], [r for _, r in used], names)
+    summary = ExtractorSummary(job.table, path, len(used), table.num_rows, len(names))
+    summary.skipped = skipped
+    for block in blocks:
+        summary.dropped.update(block.dropped)
+    if table.num_rows == 0:
+        raise _nothing_written(job, merged.get("modality"), len(rows), summary.dropped,
+                               _present(rows))  # fmt: skip
+    meta = meta | {
+        "terrainctl.feature_names_sha256": names_sha256(names),
+        "terrainctl.version": __version__,
+        "terrainctl.skipped_recordings": json.dumps(skipped, sort_keys=True),
+    }
+    write_table_atomic(table.replace_schema_metadata(meta), path)
+    return summary

@@ -305,15 +305,21 @@ def _run(
         finished = True
     finally:
         outcomes.close()  # a parallel run: temporary tables of recordings not reached go
-        in_flight = sys.exc_info()[1]
-        try:
-            _write_recordings(captures, rows())
-        except OutputError:
-            if in_flight is None:
-                raise  # else the first error is the one to report; the old index stays
-        else:
-            if finished or _is_recording_error(in_flight):
-                _prune(captures, rows())
+        _commit(captures, rows(), finished, sys.exc_info()[1])
+
+
+def _commit(
+    captures: Path, rows: list[dict[str, Any]], finished: bool, in_flight: BaseException | None
+) -> None:
+    """The index written last; tables no row names pruned when that is safe."""
+    try:
+        _write_recordings(captures, rows)
+    except OutputError:
+        if in_flight is None:
+            raise  # else the first error is the one to report; the old index stays
+    else:
+        if finished or _is_recording_error(in_flight):
+            _prune(captures, rows)
 
 
 def _is_recording_error(err: BaseException | None) -> bool:
