@@ -78,3 +78,17 @@ def test_synth_dataset_help_lists_every_preset_with_its_line() -> None:
         assert f"{name}: {line}" in shown
     assert "-o --output" in shown or "--output -o" in shown
     assert "synth-dataset [OPTIONS]" in shown  # the deprecated OUT_DIR argument is not shown
+
+
+def test_the_cli_starts_without_numpy_pyarrow_or_a_stage() -> None:
+    """Command modules import their stage inside the command: --help stays fast."""
+    import subprocess
+    import sys
+
+    code = "import sys, terrainctl.cli; print(' '.join(sorted(sys.modules)))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = done.stdout.split()
+    assert "terrainctl.cli.data" in loaded and "terrainctl.cli.simulate" in loaded
+    later = ("numpy", "pyarrow", "terrainctl.stages", "terrainctl.io", "terrainctl.core")
+    heavy = [m for m in loaded if m.startswith(later)]
+    assert heavy == []

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
-from terrainctl.synthetic.streams import Stream, SynthRecording
+if TYPE_CHECKING:
+    from terrainctl.synthetic.streams import Stream, SynthRecording
 
-Preset = Callable[[int, str], Iterator[SynthRecording]]
+Preset = Callable[[int, str], Iterator["SynthRecording"]]
 SCALES = ("small", "paper")
 
 # preset name → "module:function" (imported on use, so the CLI starts fast)
@@ -38,6 +40,15 @@ def load_preset(name: str) -> Preset:
     module, func = PRESETS[name].split(":")
     preset: Preset = getattr(import_module(module), func)
     return preset
+
+
+def __getattr__(name: str) -> Any:
+    """Stream and SynthRecording on first use: the CLI reads PRESET_HELP without numpy."""
+    if name in ("Stream", "SynthRecording"):
+        from terrainctl.synthetic import streams
+
+        return getattr(streams, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = ["PRESETS", "PRESET_HELP", "SCALES", "Preset", "Stream", "SynthRecording", "load_preset"]
