@@ -71,6 +71,12 @@ def test_synth_dataset_records_again_when_a_file_or_the_request_changed(tmp_path
     code, stdout, _ = _run("synth-dataset", "-o", out, "--preset", "hybrid5", "--seed", "1",
                            "--json")  # fmt: skip
     assert code == 0 and json.loads(stdout)["status"] == "written" and _digests(out) != digests
+    with (out / "manifest.toml").open("a") as manifest:
+        manifest.write("# edited\n")
+    code, stdout, _ = _run("synth-dataset", "-o", out, "--preset", "hybrid5", "--seed", "1",
+                           "--json")  # fmt: skip
+    assert code == 0 and json.loads(stdout)["status"] == "written"
+    assert "# edited" not in (out / "manifest.toml").read_text()
     (out / CACHE_DIR / "synth-dataset.json").write_text("{not json")  # a broken stamp: record
     code, stdout, _ = _run("synth-dataset", "-o", out, "--preset", "hybrid5", "--seed", "1",
                            "--json")  # fmt: skip

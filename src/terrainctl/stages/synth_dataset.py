@@ -1,9 +1,10 @@
 """``terrainctl synth-dataset``: a preset of the simulated world → log files + manifest.
 
 A run writes ``OUT/.terrainctl-cache/synth-dataset.json`` last: what it recorded (preset,
-seed, scale, format, options, terrainctl version) and each file with its size. A re-run
-with the same request keeps an up-to-date folder as it is (unless ``force``); a killed
-run left no stamp, so the next one records again.
+seed, scale, format, options, terrainctl version) and the size of each file it wrote, the
+manifest included. A re-run with the same request keeps the folder as it is while every
+file is there with its size (unless ``force``); a killed run left no stamp, so the next
+one records again.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ def _checked(preset: str, seed: int, scale: str, fmt: str,
 
 
 def _stamp_doc(request: SynthRequest, summary: SynthSummary) -> dict[str, Any]:
-    sizes = {str(e["file"]): _size(summary.out / str(e["file"])) for e in summary.files}
+    listed = [str(e["file"]) for e in summary.files] + ["manifest.toml"]
+    sizes = {name: _size(summary.out / name) for name in listed}
     return {"request": asdict(request), "terrainctl_version": __version__,
             "files": summary.files, "sizes": sizes}  # fmt: skip
 
@@ -91,7 +93,6 @@ def _up_to_date(out: Path, request: SynthRequest) -> SynthSummary | None:
     try:
         doc = json.loads(stamp.read_text(encoding="utf-8"))
         same = (doc["request"] == asdict(request) and doc["terrainctl_version"] == __version__
-                and (out / "manifest.toml").is_file()
                 and all(_size(out / f) == n for f, n in doc["sizes"].items()))  # fmt: skip
     except (OSError, ValueError, KeyError, TypeError):
         return None  # no stamp, an unreadable one or a file gone: record again
