@@ -274,7 +274,9 @@ def synth_dataset(
     output: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--output", help="Folder to write the log files and manifest.toml into."
+            "-o",
+            "--output",
+            help="Folder to write the log files and manifest.toml into (required).",
         ),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed → same bytes).")] = 0,
