@@ -17,7 +17,12 @@ runner = CliRunner()
 
 
 def _run(*args: object) -> tuple[int, str, str]:
+    """The CLI as the console script runs it (a TerrainctlError → its exit code)."""
+    from terrainctl.errors import TerrainctlError
+
     result = runner.invoke(app, [str(a) for a in args])
+    if isinstance(result.exception, TerrainctlError):
+        return result.exception.exit_code, result.stdout, str(result.exception)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
     return result.exit_code, result.stdout, result.stderr
@@ -142,3 +147,15 @@ def test_old_cache_folders_are_ignored(gait_grid: Path, tmp_path: Path) -> None:
     assert code == 0, stderr
     assert (ctl / CACHE_DIR / "captures" / "recordings.parquet").is_file()
     assert (ctl / CACHE_DIR / "features" / "accel-trial.parquet").is_file()
+
+
+def test_synth_dataset_jobs_make_the_same_bytes(tmp_path: Path) -> None:
+    code, stdout, _ = _run("synth-dataset", "-o", tmp_path / "one", "--preset", "hybrid5",
+                           "--json")  # fmt: skip
+    assert code == 0
+    code, stdout2, _ = _run("synth-dataset", "-o", tmp_path / "two", "--preset", "hybrid5",
+                            "--jobs", "2", "--json")  # fmt: skip
+    assert code == 0 and json.loads(stdout2)["files"] == json.loads(stdout)["files"]
+    assert _digests(tmp_path / "one") == _digests(tmp_path / "two")
+    code, _, _ = _run("synth-dataset", "-o", tmp_path / "bad", "--preset", "hybrid5", "--jobs", "0")
+    assert code == 2 and not (tmp_path / "bad").exists()

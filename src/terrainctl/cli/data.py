@@ -305,17 +305,22 @@ def synth_dataset(
             "(and options) already wrote with this terrainctl version.",
         ),
     ] = False,
+    jobs: Annotated[
+        int, typer.Option("--jobs", help="Recordings made in parallel (same bytes).")
+    ] = 1,
+    scheduler: Scheduler = None,
     as_json: AsJson = False,
 ) -> None:
     from terrainctl.stages.synth_dataset import synth_dataset as run_synth
 
     target = _synth_output(output, ctx.args)
-    with _bars(TextColumn("{task.description}"), MofNCompleteColumn(), TimeElapsedColumn()) as bars:
+    progress = (TextColumn("{task.description}"), MofNCompleteColumn(), TimeElapsedColumn())
+    with executor_for(jobs, scheduler) as executor, _bars(*progress) as bars:
         task = bars.add_task(f"recording {preset}", total=None)
         summary = run_synth(
             target, preset=preset, seed=seed, scale=scale, fmt=fmt,
             on_recording=lambda rec, path: bars.advance(task),
-            cycles_per_run=cycles_per_run, runs=runs, force=force,
+            cycles_per_run=cycles_per_run, runs=runs, force=force, executor=executor,
         )  # fmt: skip
     if as_json:
         json_out({"out": str(target), "preset": preset, "seed": seed, "scale": scale,

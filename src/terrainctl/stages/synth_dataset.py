@@ -12,15 +12,18 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from terrainctl import __version__
 from terrainctl.errors import ConfigError, OutputError
 from terrainctl.io.cache import cache_dir
 from terrainctl.io.synth_writer import FORMATS, write_manifest, write_recording
-from terrainctl.synthetic import PRESETS, SCALES, SynthRecording, load_preset
+from terrainctl.synthetic import PRESETS, SCALES, SynthRecording, load_tasks, record
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor
 
 STAMP = "synth-dataset.json"
 
@@ -104,29 +107,33 @@ def _up_to_date(out: Path, request: SynthRequest) -> SynthSummary | None:
 OnRecording = Callable[[SynthRecording, Path], None]
 
 
-def _record(request: SynthRequest, out: Path, on_recording: OnRecording | None) -> SynthSummary:
-    """Write every recording of the request and the manifest listing them."""
+def _make(
+    preset: str, task: tuple[Any, ...], out: Path, fmt: str
+) -> tuple[Path, SynthRecording, dict[str, Any]]:
+    """One recording made and written (in a worker): its path under ``out``, the recording
+    without its streams (what the manifest needs) and its message counts."""
+    rec = record(preset, task)
+    path = write_recording(rec, out, fmt).relative_to(out)
+    counts = {"messages": sum(len(s) for s in rec.streams),
+              "topics": {s.topic: len(s) for s in rec.streams}}  # fmt: skip
+    return path, replace(rec, streams=[]), counts
+
+
+def _record(
+    request: SynthRequest, out: Path, on_recording: OnRecording | None, executor: Executor
+) -> SynthSummary:
+    """Write every recording of the request (on ``executor``) and the manifest listing them."""
+    from terrainctl.execution import ordered
+
     summary = SynthSummary(out, request.preset)
     written: list[tuple[Path, SynthRecording]] = []
-    generate = load_preset(request.preset)
-    options = request.options
-    recordings = (
-        generate(request.seed, request.scale, **options)
-        if options
-        else generate(request.seed, request.scale)
-    )
-    for rec in recordings:
-        path = write_recording(rec, out, request.fmt)
+    tasks = load_tasks(request.preset, request.seed, request.scale, **request.options)
+    calls = [(request.preset, task, out.absolute(), request.fmt) for task in tasks]
+    for relative, rec, counts in ordered(executor, _make, calls):
+        path = out / relative
         written.append((path, rec))
-        summary.files.append(
-            {
-                "file": path.relative_to(out).as_posix(),
-                "label": rec.label,
-                "split": rec.split,
-                "messages": sum(len(s) for s in rec.streams),
-                "topics": {s.topic: len(s) for s in rec.streams},
-            }
-        )
+        summary.files.append({"file": relative.as_posix(), "label": rec.label,
+                              "split": rec.split, **counts})  # fmt: skip
         if on_recording is not None:
             on_recording(rec, path)
     summary.manifest = write_manifest(out, written)
@@ -151,12 +158,14 @@ def synth_dataset(
     cycles_per_run: int | None = None,
     runs: int | None = None,
     force: bool = False,
+    executor: Executor | None = None,
 ) -> SynthSummary:
     """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them.
 
     ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
     and gait, instead of the scale's. A folder this request already wrote is kept as it is
-    (``unchanged``) unless ``force``."""
+    (``unchanged``) unless ``force``. ``executor`` (default: this process) makes and writes
+    the recordings; the bytes are the same whichever runs them."""
     options = {"cycles_per_run": cycles_per_run, "runs": runs}
     request = _checked(preset, seed, scale, fmt, options)
     if not force and (kept := _up_to_date(out, request)) is not None:
@@ -168,6 +177,10 @@ def synth_dataset(
     except OSError as err:
         reason = err.strerror or type(err).__name__
         raise OutputError(f"{out}: cannot be written ({reason}); choose another -o") from None
-    summary = _record(request, out, on_recording)
+    if executor is None:
+        from terrainctl.execution import Inline
+
+        executor = Inline()
+    summary = _record(request, out, on_recording, executor)
     _write_stamp(stamp, _stamp_doc(request, summary))
     return summary

@@ -2,6 +2,9 @@
 
 Each preset is a generator ``generate(seed, scale) -> Iterator[SynthRecording]``, listed
 in :data:`PRESETS`; :mod:`terrainctl.io.synth_writer` writes what it yields as log files.
+Its module also offers ``tasks(seed, scale) -> list[tuple]`` and ``record(*task)``: each
+recording made on its own (``generate`` is ``record`` over ``tasks``), so that
+``synth-dataset --jobs`` can make them in parallel with the same bytes.
 
 May import: core/ (the papers' terrain names) and :mod:`terrainctl.errors`. Never io/,
 stages/ or cli/: the real pipeline does not depend on the simulated world.
@@ -42,6 +45,20 @@ def load_preset(name: str) -> Preset:
     return preset
 
 
+def load_tasks(name: str, seed: int, scale: str, **options: int) -> list[tuple[Any, ...]]:
+    """The tasks of preset ``name``: one per recording, in ``generate``'s order."""
+    module = import_module(PRESETS[name].split(":")[0])
+    tasks: list[tuple[Any, ...]] = module.tasks(seed, scale, **options)
+    return tasks
+
+
+def record(name: str, task: tuple[Any, ...]) -> SynthRecording:
+    """The recording of one task of preset ``name``."""
+    module = import_module(PRESETS[name].split(":")[0])
+    rec: SynthRecording = module.record(*task)
+    return rec
+
+
 def __getattr__(name: str) -> Any:
     """Stream and SynthRecording on first use: the CLI reads PRESET_HELP without numpy."""
     if name in ("Stream", "SynthRecording"):
@@ -51,4 +68,14 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["PRESETS", "PRESET_HELP", "SCALES", "Preset", "Stream", "SynthRecording", "load_preset"]
+__all__ = [
+    "PRESETS",
+    "PRESET_HELP",
+    "SCALES",
+    "Preset",
+    "Stream",
+    "SynthRecording",
+    "load_preset",
+    "load_tasks",
+    "record",
+]

@@ -399,10 +399,23 @@ def generate(
     ``cycles_per_run`` / ``runs`` (per terrain and gait) override the scale's, e.g. small
     images with 9-cycle runs for multi-cycle decisions held out by run.
     """
+    for task in tasks(seed, scale, cycles_per_run=cycles_per_run, runs=runs):
+        yield record(*task)
+
+
+def tasks(
+    seed: int, scale: str, *, cycles_per_run: int | None = None, runs: int | None = None
+) -> list[tuple[int, str, str, str, int, int]]:
+    """One task per run (terrains × gaits × runs): :func:`record` makes its recording."""
     cycles, per_run = SCALE_CYCLES[scale]
     per_run = per_run if cycles_per_run is None else cycles_per_run
     n_runs = cycles // SCALE_CYCLES[scale][1] if runs is None else runs
-    for terrain in TERRAINS:
-        for gait in GAITS:
-            for run in range(n_runs):
-                yield run_recording(seed, scale, terrain, gait, run, per_run)[0]
+    return [(seed, scale, terrain, gait, run, per_run)
+            for terrain in TERRAINS for gait in GAITS for run in range(n_runs)]  # fmt: skip
+
+
+def record(
+    seed: int, scale: str, terrain: str, gait: str, run: int, per_run: int
+) -> SynthRecording:
+    """One run's recording (independent of the others)."""
+    return run_recording(seed, scale, terrain, gait, run, per_run)[0]

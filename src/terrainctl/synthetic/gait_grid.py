@@ -301,22 +301,32 @@ def simulate(spec: TrialSpec, seed: int) -> Trial:
                  float(advance.sum() * 100.0), float(walk_s))  # fmt: skip
 
 
+def tasks(seed: int, scale: str) -> list[tuple[int, int, TrialSpec]]:
+    """One task per trial of :func:`plan` (``scale``): :func:`record` makes its recording."""
+    return [(seed, k, spec) for k, spec in enumerate(plan(scale))]
+
+
+def record(seed: int, k: int, spec: TrialSpec) -> SynthRecording:
+    """Trial ``k`` of the plan as a recording, label = terrain (independent of the others)."""
+    trial = simulate(spec, seed)
+    t0 = T0_NS + k * 60 * 10**9
+    imu = Stream("/ahrs/imu", "imu", stamps(t0, len(trial.t_s), RATE_HZ),
+                 {"orientation": trial.quat, "angular_velocity": trial.gyro,
+                  "linear_acceleration": trial.accel}, "ahrs")  # fmt: skip
+    ev_t = np.array([t0 + round(e[0] * 1e9) for e in trial.events], dtype=np.int64)
+    gait = Stream("/gait/events", "gait_event", ev_t,
+                  {"event": [e[1] for e in trial.events],
+                   "index": np.array([e[2] for e in trial.events], dtype=np.int64),
+                   "leg": np.array([e[3] for e in trial.events], dtype=np.int64)})  # fmt: skip
+    params: dict[str, float | str] = {
+        "v_lift": spec.v_lift, "v_down": spec.v_down, "trial": spec.trial,
+        "steps": spec.steps, "terrain_abbrev": ABBREV[spec.terrain],
+        "distance_cm": round(trial.distance_cm, 3), "duration_s": round(trial.duration_s, 3),
+    }  # fmt: skip
+    return SynthRecording(spec.name, spec.terrain, [imu, gait], None, spec.group, params)
+
+
 def generate(seed: int, scale: str) -> Iterator[SynthRecording]:
     """Yield one recording per trial of :func:`plan` (``scale``), label = terrain."""
-    for k, spec in enumerate(plan(scale)):
-        trial = simulate(spec, seed)
-        t0 = T0_NS + k * 60 * 10**9
-        imu = Stream("/ahrs/imu", "imu", stamps(t0, len(trial.t_s), RATE_HZ),
-                     {"orientation": trial.quat, "angular_velocity": trial.gyro,
-                      "linear_acceleration": trial.accel}, "ahrs")  # fmt: skip
-        ev_t = np.array([t0 + round(e[0] * 1e9) for e in trial.events], dtype=np.int64)
-        gait = Stream("/gait/events", "gait_event", ev_t,
-                      {"event": [e[1] for e in trial.events],
-                       "index": np.array([e[2] for e in trial.events], dtype=np.int64),
-                       "leg": np.array([e[3] for e in trial.events], dtype=np.int64)})  # fmt: skip
-        params: dict[str, float | str] = {
-            "v_lift": spec.v_lift, "v_down": spec.v_down, "trial": spec.trial,
-            "steps": spec.steps, "terrain_abbrev": ABBREV[spec.terrain],
-            "distance_cm": round(trial.distance_cm, 3), "duration_s": round(trial.duration_s, 3),
-        }  # fmt: skip
-        yield SynthRecording(spec.name, spec.terrain, [imu, gait], None, spec.group, params)
+    for task in tasks(seed, scale):
+        yield record(*task)

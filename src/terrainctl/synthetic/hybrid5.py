@@ -374,20 +374,38 @@ def _recording(name: str, label: str, split: str, group: str, index: int, depth:
 
 def generate(seed: int, scale: str) -> Iterator[SynthRecording]:
     """The preset: every scan of every class and split (see :func:`plan`), then the route."""
+    for task in tasks(seed, scale):
+        yield record(*task)
+
+
+def tasks(seed: int, scale: str) -> list[tuple[int, int, list[ScanSpec]]]:
+    """One task per scan, then the route's: :func:`record` makes its recording."""
     scans, route = plan(scale)
-    for index, sp in enumerate(scans):
+    return [(seed, index, [sp]) for index, sp in enumerate(scans)] + [(seed, len(scans), route)]
+
+
+def record(seed: int, index: int, specs: list[ScanSpec]) -> SynthRecording:
+    """Recording ``index``: one labelled scan, or the route over its segments' scans
+    (split ``route``); independent of the others."""
+    if specs[0].split != "route":
+        (sp,) = specs
         depth, conf, values = scan(seed, sp.cls, sp.scene, 0, sp.frames, sp.binning)
         params: dict[str, float | str] = {"scene": sp.scene, "binning": sp.binning, **values}
-        yield _recording(f"{sp.label}_{sp.split}_scene{sp.scene:02d}", sp.label, sp.split,
-                         sp.group, index, depth, conf, params)  # fmt: skip
+        return _recording(f"{sp.label}_{sp.split}_scene{sp.scene:02d}", sp.label, sp.split,
+                          sp.group, index, depth, conf, params)  # fmt: skip
+    return _route(seed, index, specs)
+
+
+def _route(seed: int, index: int, route: list[ScanSpec]) -> SynthRecording:
     parts = [scan(seed, sp.cls, sp.scene, 0, sp.frames, sp.binning)[:2] for sp in route]
     ends = np.cumsum([len(d) for d, _ in parts])
     segments = ",".join(
         f"{sp.label}:{e - sp.frames}-{e}" for sp, e in zip(route, ends, strict=True)
     )
-    params = {"segments": segments, "binning": route[0].binning, "scene": route[0].scene}
+    params: dict[str, float | str] = {"segments": segments, "binning": route[0].binning,
+                                      "scene": route[0].scene}  # fmt: skip
     depth, conf = (np.concatenate([p[k] for p in parts]) for k in (0, 1))
-    yield _recording("route", "route", "route", "route", len(scans), depth, conf, params)
+    return _recording("route", "route", "route", "route", index, depth, conf, params)
 
 
 def parse_segments(text: str) -> list[tuple[str, int, int]]:

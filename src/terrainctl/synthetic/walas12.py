@@ -52,35 +52,53 @@ def _t0(terrain_index: int, kind: int, k: int) -> int:
 
 def generate(seed: int, scale: str) -> Iterator[SynthRecording]:
     """Every tactile run and Kinect session of the 12 terrains, terrain by terrain."""
+    for task in tasks(seed, scale):
+        yield record(*task)
+
+
+def tasks(seed: int, scale: str) -> list[tuple[int, str, int, str, int]]:
+    """(seed, scale, terrain index, "ft" | "kinect", run or session), terrain by terrain:
+    :func:`record` makes each recording."""
     plan = PLANS[scale]
-    for ti, terrain in enumerate(TERRAINS):
-        for run in range(plan.runs):
-            split = "test" if run >= plan.runs - plan.test_runs else "train"
-            yield SynthRecording(
-                name=f"ft_run{run:02d}",
-                label=terrain,
-                streams=tactile_run(
-                    terrain, run=run, n_steps=plan.steps, seed=seed, t0_ns=_t0(ti, 0, run)
-                ),
-                split=split,
-                group=f"{terrain}/ft_run{run:02d}",
-                params={"sensor": "ft", "run": run, "steps": plan.steps},
-            )
-        for session in range(plan.sessions):
-            light = LIGHTS[session % 2]
-            split = "test" if session >= plan.sessions - plan.test_sessions else "train"
-            yield SynthRecording(
-                name=f"kinect_s{session:02d}",
-                label=terrain,
-                streams=vision_session(
-                    terrain,
-                    session=session,
-                    n_spots=plan.spots,
-                    light=light,
-                    seed=seed,
-                    t0_ns=_t0(ti, 1, session),
-                ),
-                split=split,
-                group=f"{terrain}/kinect_s{session:02d}",
-                params={"sensor": "kinect", "session": session, "light": light},
-            )
+    return [
+        (seed, scale, ti, sensor, k)
+        for ti in range(len(TERRAINS))
+        for sensor, n in (("ft", plan.runs), ("kinect", plan.sessions))
+        for k in range(n)
+    ]
+
+
+def record(seed: int, scale: str, ti: int, sensor: str, k: int) -> SynthRecording:
+    """Tactile run ``k`` or Kinect session ``k`` of terrain ``ti`` (independent of the others)."""
+    plan, terrain = PLANS[scale], TERRAINS[ti]
+    if sensor == "ft":
+        run = k
+        split = "test" if run >= plan.runs - plan.test_runs else "train"
+        return SynthRecording(
+            name=f"ft_run{run:02d}",
+            label=terrain,
+            streams=tactile_run(
+                terrain, run=run, n_steps=plan.steps, seed=seed, t0_ns=_t0(ti, 0, run)
+            ),
+            split=split,
+            group=f"{terrain}/ft_run{run:02d}",
+            params={"sensor": "ft", "run": run, "steps": plan.steps},
+        )
+    session = k
+    light = LIGHTS[session % 2]
+    split = "test" if session >= plan.sessions - plan.test_sessions else "train"
+    return SynthRecording(
+        name=f"kinect_s{session:02d}",
+        label=terrain,
+        streams=vision_session(
+            terrain,
+            session=session,
+            n_spots=plan.spots,
+            light=light,
+            seed=seed,
+            t0_ns=_t0(ti, 1, session),
+        ),
+        split=split,
+        group=f"{terrain}/kinect_s{session:02d}",
+        params={"sensor": "kinect", "session": session, "light": light},
+    )
