@@ -165,7 +165,8 @@ def synth_dataset(
     ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
     and gait, instead of the scale's. A folder this request already wrote is kept as it is
     (``unchanged``) unless ``force``. ``executor`` (default: this process) makes and writes
-    the recordings; the bytes are the same whichever runs them."""
+    the recordings; the bytes are the same whichever runs them. ``on_recording(rec, path)``
+    follows each file written, in order (``rec`` without its streams)."""
     options = {"cycles_per_run": cycles_per_run, "runs": runs}
     request = _checked(preset, seed, scale, fmt, options)
     if not force and (kept := _up_to_date(out, request)) is not None:
