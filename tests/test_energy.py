@@ -150,7 +150,8 @@ def test_gait_cycles_and_the_deprecated_cycles(tmp_path: Path) -> None:
 
 
 def test_energy_table_to_json_is_the_written_table(tmp_path: Path) -> None:
-    from terrainctl.stages.energy import energy_table, read_energy_choice, write_energy
+    from terrainctl.io.energy_table import read_energy_choice, write_energy
+    from terrainctl.stages.energy import energy_table
 
     table = energy_table(_captures(tmp_path), cycles=3.0)
     write_energy(table, tmp_path / "e.parquet")

@@ -1,5 +1,6 @@
-"""The learning stages import no other stage: what train, evaluate and fuse share lives in
-``stages/_inputs.py`` (issue 13); ``_inputs`` itself may use the features stage."""
+"""No stage imports another sideways: what several stages share lives in
+``stages/_inputs.py`` (issue 13), which alone may run the ingest and features pipelines (a
+raw dataset given to features / train / evaluate / synth-controller goes through them)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ from pathlib import Path
 import pytest
 
 STAGES = Path(__file__).resolve().parents[1] / "src" / "terrainctl" / "stages"
+SHARED = "terrainctl.stages._inputs"
+# what _inputs itself may use: the pipelines a raw dataset goes through first
+INPUTS_MAY_USE = {"terrainctl.stages.ingest", "terrainctl.stages.features"}
 
 
 def _stage_imports(path: Path) -> set[str]:
@@ -25,9 +29,23 @@ def _stage_imports(path: Path) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("stage", ["train", "evaluate", "fuse"])
-def test_learning_stages_import_only_the_shared_inputs(stage: str) -> None:
-    assert _stage_imports(STAGES / f"{stage}.py") <= {"terrainctl.stages._inputs"}
+STAGE_FILES = sorted(p for p in STAGES.glob("*.py") if p.stem not in {"__init__", "_inputs"})
+
+
+def test_every_command_has_its_stage() -> None:
+    assert [p.stem for p in STAGE_FILES] == [
+        "energy", "evaluate", "features", "fuse", "ingest", "simulate", "simulate_chart",
+        "synth_controller", "synth_dataset", "train",
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("stage", STAGE_FILES, ids=lambda p: p.stem)
+def test_stages_import_only_the_shared_inputs(stage: Path) -> None:
+    assert _stage_imports(stage) <= {SHARED}
+
+
+def test_the_shared_inputs_use_only_the_raw_dataset_pipelines() -> None:
+    assert _stage_imports(STAGES / "_inputs.py") == INPUTS_MAY_USE
 
 
 def test_the_check_finds_a_sideways_import(tmp_path: Path) -> None:

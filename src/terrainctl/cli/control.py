@@ -9,12 +9,12 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import KeepGoingRaw, app, err, json_out, out
 from terrainctl.cli._flags import options
+from terrainctl.cli.app import KeepGoingRaw, app, err, json_out, out
 
 if TYPE_CHECKING:
+    from terrainctl.core.energy import EnergyTable
     from terrainctl.core.supervisor import SpeedTable
-    from terrainctl.stages.energy import EnergyTable
     from terrainctl.stages.synth_controller import ChartSummary, ControllerSummary
 
 # the library's words for a value → this command's option
@@ -207,16 +207,14 @@ def energy(
     Current: the joint states' effort (A) summed over motors; distance, gait, cycles and
     voltage from the manifest params. The table feeds `synth-controller --energy`.
     """
-    from terrainctl.stages.energy import energy_table, write_energy
+    from terrainctl.stages.energy import energy_table
 
     flag = "--gait-cycles"
     if cycles is not None:
         err.print("warning: energy --cycles is deprecated; use --gait-cycles", highlight=False)
         gait_cycles, flag = cycles, "--cycles"
     with options({"gait cycles": flag}):
-        table = energy_table(captures, voltage=voltage, cycles=gait_cycles)
-    if output is not None:
-        write_energy(table, output)
+        table = energy_table(captures, voltage=voltage, cycles=gait_cycles, output=output)
     if as_json:
         json_out(table.to_json())
         return

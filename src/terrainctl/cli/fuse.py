@@ -9,8 +9,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import app, json_out, out
 from terrainctl.cli._flags import options
+from terrainctl.cli.app import app, json_out, out
 
 if TYPE_CHECKING:
     from terrainctl.stages.fuse import FuseResult, RuleScores, StageScores, SubsetScores

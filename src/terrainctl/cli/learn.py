@@ -16,9 +16,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from terrainctl.cli import (
+from terrainctl.cli import _flags
+from terrainctl.cli.app import (
     KeepGoingRaw,
-    _flags,
     app,
     err,
     executor_for,

@@ -9,8 +9,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from terrainctl.cli import SCHEDULER_HELP, app, err, executor_for, json_out, out
 from terrainctl.cli._flags import options
+from terrainctl.cli.app import SCHEDULER_HELP, app, err, executor_for, json_out, out
 
 if TYPE_CHECKING:
     from terrainctl.core.chart_replay import ChartReplay

@@ -9,7 +9,8 @@ physics definition".
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,3 +59,42 @@ def run_energy(
         distance_cm,
         joules / distance_cm,
     )
+
+
+@dataclass
+class EnergyRow:
+    """One (terrain, gait): runs, J per the table's gait cycles, W and J/cm (means)."""
+
+    terrain: str
+    gait: str
+    runs: int
+    joules: float
+    watts: float
+    joules_per_cm: float
+
+
+@dataclass
+class EnergyTable:
+    """Rows (terrain, gait) with runs, J per ``cycles`` gait cycles, W and J/cm (means), and
+    the recordings skipped (source → why)."""
+
+    rows: list[EnergyRow]
+    cycles: float
+    skipped: dict[str, str]
+
+    def cheapest(self) -> dict[str, str]:
+        """terrain → the gait of least J/cm."""
+        best: dict[str, tuple[float, str]] = {}
+        for r in self.rows:
+            if r.terrain not in best or r.joules_per_cm < best[r.terrain][0]:
+                best[r.terrain] = (r.joules_per_cm, r.gait)
+        return {t: g for t, (_, g) in sorted(best.items())}
+
+    def to_json(self) -> dict[str, Any]:
+        """``energy --json``: cycles, rows, the cheapest gait per terrain, skipped runs."""
+        return {
+            "cycles": self.cycles,
+            "rows": [asdict(r) for r in self.rows],
+            "cheapest": self.cheapest(),
+            "skipped": self.skipped,
+        }

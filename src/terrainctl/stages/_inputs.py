@@ -1,17 +1,22 @@
 """What several stages read the same way, so that no stage imports another sideways.
 
-May import: core/, io/, features/ and ``stages.features`` (a raw dataset's features are
-computed into a cache); no other stage imports another.
+A stage given a raw dataset ingests it into its cache first (:func:`captures_of`); given
+captures or a raw dataset, train / evaluate compute its features into the cache.
+
+May import: core/, io/, features/, ``stages.ingest`` and ``stages.features`` (the
+pipelines a raw dataset goes through first); no other stage imports another.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from terrainctl.errors import ConfigError, DatasetError, ModelError
+from terrainctl.core.replay import Classifier, held_out_runs
+from terrainctl.errors import ConfigError, DatasetError, IngestFailuresError, ModelError
+from terrainctl.io.cache import cache_dir, captures_cache, features_cache
 from terrainctl.io.feature_tables import (
     KEY_COLUMNS,
     FeatureTable,
@@ -21,6 +26,36 @@ from terrainctl.io.feature_tables import (
 )
 from terrainctl.io.model_store import load_model
 from terrainctl.io.probs import ProbTable
+
+if TYPE_CHECKING:
+    from terrainctl.execution import Executor
+
+# ---------------------------------------------------------------------------------------
+# Captures of a source (features, train, synth-controller)
+# ---------------------------------------------------------------------------------------
+
+
+def captures_of(
+    source: Path, cache: Path, *, keep_going: bool = False, executor: Executor | None = None
+) -> Path:
+    """``source`` if it holds captures, else the dataset ingested into ``cache``/captures.
+
+    The cache is an ordinary captures folder: a re-run ingests only what changed. A
+    recording that fails to ingest raises IngestFailuresError (every failure, one line each)
+    unless ``keep_going``; its row then stays in the cache's recordings.parquet, and the
+    feature tables made from it list it as skipped.
+    """
+    if (source / "recordings.parquet").is_file():
+        return source
+    from terrainctl.stages.ingest import ingest
+
+    captures = captures_cache(cache)
+    summary = ingest(source, captures, keep_going=True, executor=executor)
+    if summary.failed and not keep_going:
+        lines = [str(row["error"]) for row in summary.failed]
+        raise IngestFailuresError(lines, "fix them, or pass --keep-going to go on without them")
+    return captures
+
 
 # ---------------------------------------------------------------------------------------
 # Feature tables, model cards and probability tables (train, evaluate, fuse, simulate)
@@ -80,10 +115,23 @@ def _from_directory(
             msg = f"{source}: no {missing[0]}.parquet; compute it with `terrainctl features`"
             raise DatasetError(msg)
         return [read_feature_table(source / f"{e}.parquet") for e in extractors]
-    from terrainctl.stages.features import ensure_captures, extract_features
+    captures = captures_of(source, cache, keep_going=keep_going)
+    return features_of(captures, cache, extractors, params)
 
-    captures = ensure_captures(source, cache, keep_going=keep_going)
-    summaries = extract_features(captures, cache, extractors=extractors, params=params, reuse=True)
+
+def features_of(
+    captures: Path,
+    cache: Path,
+    extractors: list[str] | None,
+    params: dict[str, dict[str, Any]] | None = None,
+) -> list[FeatureTable]:
+    """The ``extractors``' tables of ``captures``, computed into ``cache``/features (tables
+    whose inputs and parameters are unchanged are reused)."""
+    from terrainctl.stages.features import extract_features
+
+    summaries = extract_features(
+        captures, features_cache(cache), extractors=extractors, params=params, reuse=True
+    )
     return [read_feature_table(s.path) for s in summaries]
 
 
@@ -93,8 +141,8 @@ def relabel(
     """Labels ``<label>/<params[key]>`` from each recording's manifest params."""
     from terrainctl.io.capture_reader import find_captures, recording_params
 
-    if captures is None and (cache / ".captures" / "recordings.parquet").is_file():
-        captures = cache / ".captures"
+    if captures is None and (captures_cache(cache) / "recordings.parquet").is_file():
+        captures = captures_cache(cache)
     where = find_captures(source, captures, f"the {key!r} of each recording")
     params = recording_params(where)
     labels = []
@@ -155,7 +203,7 @@ def predict_probs(
     """
     model, card = load_model(model_path)
     tables = card["features"]["tables"]
-    cache = model_path.parent / ".terrainctl-cache"
+    cache = cache_dir(model_path.parent)
     table = load_sources(
         sources,
         extractors=[t["extractor"] for t in tables],
@@ -201,3 +249,44 @@ def select_split(probs: ProbTable, split: str) -> tuple[ProbTable, str]:
         msg = f"--split {split}: no such samples (splits present: {shown}; or --split all)"
         raise ConfigError(msg)
     return take_rows(probs, splits == split), split
+
+
+# ---------------------------------------------------------------------------------------
+# A classifier stream from held-out probabilities (simulate, simulate --chart)
+# ---------------------------------------------------------------------------------------
+
+
+def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, Any]) -> Any:
+    """Per true class, each recording's predictions in time order ({} without the keys)."""
+    recording, start = probs.keys.get("recording_id"), probs.keys.get("t_start_ns")
+    if recording is None or start is None:
+        return {}
+    return held_out_runs(truth, predicted, recording, start, probs.keys["sample_id"])
+
+
+def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
+    """Pools and runs from a probability table's labelled test rows; a table without a
+    test split is refused (its predictions include training rows) unless allowed."""
+    probs, split = select_split(probs, "auto")
+    if split != "test" and not allow_in_sample:
+        msg = (
+            f"{probs.path or probs.source}: no test split, so the stream would replay "
+            "in-sample predictions (training rows included) and look better than it is; "
+            "give held-out predictions, or --in-sample to accept that"
+        )
+        raise DatasetError(msg)
+    labels = probs.labels()
+    if labels is None:
+        msg = f"{probs.path}: the classifier stream is drawn per true terrain: rows need labels"
+        raise DatasetError(msg)
+    index = {c: i for i, c in enumerate(probs.classes)}
+    unknown = sorted(set(labels.tolist()) - set(index))
+    if unknown:
+        msg = f"{probs.path}: label(s) {', '.join(unknown)} are not classes of the classifier"
+        raise DatasetError(msg)
+    truth = np.array([index[label] for label in labels], dtype=np.intp)
+    predicted = np.argmax(probs.P, axis=1).astype(np.intp)
+    return Classifier.from_predictions(
+        probs.classes, truth, predicted, probs.source,
+        runs=_runs(probs, truth, predicted), in_sample=split != "test",
+    )  # fmt: skip

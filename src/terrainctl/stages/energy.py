@@ -9,56 +9,15 @@ whose manifest params give ``distance_cm`` (and, when known, ``gait``, ``cycles`
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 
-from terrainctl.core.energy import run_energy
+from terrainctl.core.energy import EnergyRow, EnergyTable, run_energy
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.io.capture_reader import read_recording, read_recordings
-from terrainctl.io.tables import write_table_atomic
-
-
-@dataclass
-class EnergyRow:
-    """One (terrain, gait): runs, J per the table's gait cycles, W and J/cm (means)."""
-
-    terrain: str
-    gait: str
-    runs: int
-    joules: float
-    watts: float
-    joules_per_cm: float
-
-
-@dataclass
-class EnergyTable:
-    """Rows (terrain, gait) with runs, J per ``cycles`` gait cycles, W and J/cm (means), and
-    the recordings skipped (source → why)."""
-
-    rows: list[EnergyRow]
-    cycles: float
-    skipped: dict[str, str]
-
-    def cheapest(self) -> dict[str, str]:
-        """terrain → the gait of least J/cm."""
-        best: dict[str, tuple[float, str]] = {}
-        for r in self.rows:
-            if r.terrain not in best or r.joules_per_cm < best[r.terrain][0]:
-                best[r.terrain] = (r.joules_per_cm, r.gait)
-        return {t: g for t, (_, g) in sorted(best.items())}
-
-    def to_json(self) -> dict[str, Any]:
-        """``energy --json``: cycles, rows, the cheapest gait per terrain, skipped runs."""
-        return {
-            "cycles": self.cycles,
-            "rows": [asdict(r) for r in self.rows],
-            "cheapest": self.cheapest(),
-            "skipped": self.skipped,
-        }
+from terrainctl.io.energy_table import write_energy
 
 
 def _currents(values: np.ndarray[Any, Any], channels: list[str]) -> np.ndarray[Any, Any]:
@@ -86,10 +45,15 @@ def _run_cell(
 
 
 def energy_table(
-    captures: Path, *, voltage: float | None = None, cycles: float = 3.0
+    captures: Path,
+    *,
+    voltage: float | None = None,
+    cycles: float = 3.0,
+    output: Path | None = None,
 ) -> EnergyTable:
     """Eqs. 7–8 for every run of ``captures``, averaged per (terrain, gait); energy for
-    ``cycles`` gait cycles (a run's params ``cycles``: how many it walked)."""
+    ``cycles`` gait cycles (a run's params ``cycles``: how many it walked); written to
+    ``output`` (Parquet) when given."""
     if cycles <= 0:
         msg = f"gait cycles {cycles}: must be positive"
         raise ConfigError(msg, param="gait cycles")
@@ -122,28 +86,7 @@ def energy_table(
                 joules_per_cm=float(a[:, 2].mean()),
             )
         )
-    return EnergyTable(rows, cycles, skipped)
-
-
-def write_energy(table: EnergyTable, path: Path) -> None:
-    """The table as Parquet (terrain, gait, runs, joules, watts, joules_per_cm)."""
-    columns = {f.name: [getattr(r, f.name) for r in table.rows] for f in fields(EnergyRow)}
-    meta = {"terrainctl.kind": "energy", "terrainctl.cycles": str(table.cycles)}
-    write_table_atomic(pa.table(columns).replace_schema_metadata(meta), path)
-
-
-def read_energy_choice(path: Path) -> dict[str, str]:
-    """terrain → cheapest gait (least J/cm) from an ``energy`` Parquet table."""
-    import pyarrow.parquet as pq
-
-    try:
-        rows = pq.read_table(path).to_pylist()
-    except (OSError, pa.ArrowException) as err:
-        msg = f"energy table {path}: not a readable Parquet table ({err}); see `terrainctl energy`"
-        raise DatasetError(msg, param="energy table") from None
-    needed = {"terrain", "gait", "joules_per_cm"}
-    if not rows or not needed <= set(rows[0]):
-        msg = f"energy table {path}: needs columns terrain, gait, joules_per_cm"
-        raise DatasetError(msg, param="energy table")
-    cells = [EnergyRow(r["terrain"], r["gait"], 0, 0.0, 0.0, r["joules_per_cm"]) for r in rows]
-    return EnergyTable(cells, 0.0, {}).cheapest()
+    table = EnergyTable(rows, cycles, skipped)
+    if output is not None:
+        write_energy(table, output)
+    return table

@@ -33,7 +33,6 @@ from terrainctl.core.replay import (
     ReplaySummary,
     Route,
     SweepRow,
-    held_out_runs,
     replay,
     resolve_stream,
     sweep_row,
@@ -42,8 +41,9 @@ from terrainctl.core.simulation import confusion_pools
 from terrainctl.core.supervisor import Supervisor
 from terrainctl.errors import ConfigError, DatasetError, TerrainctlError
 from terrainctl.io.controller_store import read_controller
-from terrainctl.io.dataset import read_document
+from terrainctl.io.documents import read_document
 from terrainctl.io.tables import write_table_atomic
+from terrainctl.stages._inputs import classifier_from_probs
 
 if TYPE_CHECKING:
     from terrainctl.execution import Executor
@@ -64,44 +64,6 @@ def load_route(path: Path, rate_hz: float) -> Route:
         for s in doc["segment"]
     ]
     return Route([s["terrain"] for s in doc["segment"]], samples, rate)
-
-
-def _runs(probs: Any, truth: np.ndarray[Any, Any], predicted: np.ndarray[Any, Any]) -> Any:
-    """Per true class, each recording's predictions in time order ({} without the keys)."""
-    recording, start = probs.keys.get("recording_id"), probs.keys.get("t_start_ns")
-    if recording is None or start is None:
-        return {}
-    return held_out_runs(truth, predicted, recording, start, probs.keys["sample_id"])
-
-
-def classifier_from_probs(probs: Any, *, allow_in_sample: bool = False) -> Classifier:
-    """Pools and runs from a probability table's labelled test rows; a table without a
-    test split is refused (its predictions include training rows) unless allowed."""
-    from terrainctl.stages._inputs import select_split
-
-    probs, split = select_split(probs, "auto")
-    if split != "test" and not allow_in_sample:
-        msg = (
-            f"{probs.path or probs.source}: no test split, so the stream would replay "
-            "in-sample predictions (training rows included) and look better than it is; "
-            "give held-out predictions, or --in-sample to accept that"
-        )
-        raise DatasetError(msg)
-    labels = probs.labels()
-    if labels is None:
-        msg = f"{probs.path}: the classifier stream is drawn per true terrain: rows need labels"
-        raise DatasetError(msg)
-    index = {c: i for i, c in enumerate(probs.classes)}
-    unknown = sorted(set(labels.tolist()) - set(index))
-    if unknown:
-        msg = f"{probs.path}: label(s) {', '.join(unknown)} are not classes of the classifier"
-        raise DatasetError(msg)
-    truth = np.array([index[label] for label in labels], dtype=np.intp)
-    predicted = np.argmax(probs.P, axis=1).astype(np.intp)
-    return Classifier.from_predictions(
-        probs.classes, truth, predicted, probs.source,
-        runs=_runs(probs, truth, predicted), in_sample=split != "test",
-    )  # fmt: skip
 
 
 def classifier_from_report(path: Path) -> Classifier:

@@ -58,7 +58,7 @@ def _route_rows(captures: Path) -> list[dict[str, Any]]:
 
 def operator_script(path: Path) -> list[float]:
     """The ``at_s`` of a route file's ``[[operator]]`` events, sorted (schema ``route``)."""
-    from terrainctl.io.dataset import read_document
+    from terrainctl.io.documents import read_document
 
     doc = read_document(path, "route", "route TOML file", toml=True)
     if "segment" in doc:
@@ -105,8 +105,7 @@ def replay_route_recording(
     """Classify, filter and run the chart over every route recording of ``captures``;
     ``operator``: the scripted times (s) of the operator's event (None: simulated)."""
     from terrainctl.io.capture_reader import read_recording
-    from terrainctl.stages._inputs import predict_probs
-    from terrainctl.stages.simulate import classifier_from_probs
+    from terrainctl.stages._inputs import classifier_from_probs, predict_probs
 
     probs = predict_probs(model, features)
     held_out = classifier_from_probs(probs)  # confusion of the non-route rows, for the HMM

@@ -19,6 +19,7 @@ from terrainctl import __version__
 from terrainctl.core.supervisor import SpeedTable, Supervisor, build_supervisor, speed_tables
 from terrainctl.core.supervisor_des import Synthesis, synthesise
 from terrainctl.errors import ConfigError, DatasetError
+from terrainctl.io.cache import cache_dir
 from terrainctl.io.controller_store import DOT_LIMIT, write_controller_json, write_generator
 from terrainctl.io.feature_tables import FeatureTable, read_feature_table
 
@@ -64,11 +65,10 @@ def load_trials(
         table = read_feature_table(source)
         captures = find_captures(source, captures, "the trials' v_lift / v_down")
     else:
-        from terrainctl.stages.features import ensure_captures, extract_features
+        from terrainctl.stages._inputs import captures_of, features_of
 
-        captures = ensure_captures(source, cache, keep_going=keep_going)
-        summary = extract_features(captures, cache, extractors=["accel-trial"], reuse=True)
-        table = read_feature_table(summary[0].path)
+        captures = captures_of(source, cache, keep_going=keep_going)
+        table = features_of(captures, cache, ["accel-trial"])[0]
     if table.sources[0].extractor != "accel-trial":
         msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
         raise DatasetError(msg)
@@ -128,7 +128,7 @@ def synth_controller(
         msg = f"axis {axis!r}: use x, y or z"
         raise ConfigError(msg, param="axis")
     trials = load_trials(
-        source, axis=axis, captures=captures, cache=out / ".cache", keep_going=keep_going
+        source, axis=axis, captures=captures, cache=cache_dir(out), keep_going=keep_going
     )
     tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
     chosen = _speed_table_at(tables, lift)
@@ -246,7 +246,7 @@ def synth_energy_controller(
 ) -> ControllerSummary:
     """The supervisor that walks each terrain in its cheapest gait (least J/cm, seed 001
     Table V): states are gaits, events terrains; checked and synthesised like the speed one."""
-    from terrainctl.stages.energy import read_energy_choice
+    from terrainctl.io.energy_table import read_energy_choice
 
     choice = read_energy_choice(energy)
     sup = build_supervisor(choice, events=events, initial=initial)

@@ -34,6 +34,7 @@ from terrainctl.core.model_selection import (
 from terrainctl.core.models import AUTO_PORTFOLIO, ModelSpec, model_spec
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.execution import fold_parallelism
+from terrainctl.io.cache import cache_dir
 from terrainctl.io.feature_tables import KEY_COLUMNS, FeatureTable, TableInfo, names_sha256
 from terrainctl.io.model_store import save_model
 from terrainctl.io.probs import ProbTable, write_probs
@@ -543,7 +544,7 @@ def train(
     if spec is None and options.grid is not None:
         msg = "--model auto searches each model's default grid; drop --grid"
         raise ConfigError(msg)
-    table = _labelled_table(sources, output.parent / ".terrainctl-cache", options)
+    table = _labelled_table(sources, cache_dir(output.parent), options)
     start = time.perf_counter()
     rows = _training_rows(table, options)
     fitted = _select_and_fit(spec, rows, output, options, progress)
