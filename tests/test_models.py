@@ -108,7 +108,9 @@ def test_svm_grid_chooses_the_best_candidate() -> None:
     assert fit.cv["mean"] == max(means) and fit.cv["per_fold"] == fit.candidates[best].scores
     # a tiny C under-fits: its candidates are not the best
     assert fit.best_params["clf__C"] == 8.0
-    assert fit.probability == {"method": "sigmoid", "folds": "grouped", "n_folds": 4}
+    assert fit.probability == {
+        "method": "sigmoid", "folds": "grouped", "n_folds": 3, "decisions": "selection",
+    }  # fmt: skip
     assert fit.pipeline.get_params()["clf__estimator__C"] == 8.0
 
 

@@ -43,13 +43,13 @@ def test_default_jobs_fits_small_folds_on_threads_same_bytes(
     features = write_table(tmp_path / "features" / "t.parquet", make_samples(per_group=8))
     monkeypatch.setattr(execution, "default_jobs", lambda: 2)
     seen: list[tuple[int, str]] = []
-    fold_scores = model_selection._fold_scores
+    fold_fits = model_selection._fold_fits
 
-    def spy(pipeline: Any, features: Any, y: Any, splits: Any, jobs: int) -> list[float]:
+    def spy(pipeline: Any, features: Any, y: Any, splits: Any, jobs: int, decide: bool) -> Any:
         seen.append((jobs, _backend()))
-        return fold_scores(pipeline, features, y, splits, jobs)
+        return fold_fits(pipeline, features, y, splits, jobs, decide)
 
-    monkeypatch.setattr(model_selection, "_fold_scores", spy)
+    monkeypatch.setattr(model_selection, "_fold_fits", spy)
     models = {}
     for label, jobs in {"default": [], "one": ["--jobs", "1"], "two": ["--jobs", "2"]}.items():
         seen.clear()

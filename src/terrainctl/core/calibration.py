@@ -1,7 +1,8 @@
-"""Probability calibration: top-label ECE and cross-fitted recalibration of one classifier.
+"""Probability calibration: top-label ECE, cross-fitted recalibration of one classifier,
+and the Platt maps of a fitted SVM / ridge from given out-of-fold decisions.
 
-Recalibration uses scikit-learn's ``CalibratedClassifierCV`` (Platt sigmoid or isotonic,
-one-vs-rest) around a frozen pass-through estimator, so the maps are sklearn's, not ours.
+Both use scikit-learn's ``CalibratedClassifierCV`` (Platt sigmoid or isotonic, one-vs-rest)
+around a frozen pass-through estimator, so the maps are sklearn's, not ours.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupKFold
@@ -39,6 +40,66 @@ class _PassThrough(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
     def predict(self, x: NDArray[np.float64]) -> NDArray[np.intp]:
         labels: NDArray[np.intp] = self.classes_[np.argmax(np.asarray(x), axis=1)]
         return labels
+
+
+class _DecisionsPassThrough(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
+    """A "classifier" whose decision_function returns its input: X holds the decisions
+    ((n, k), or (n, 1) for two classes, which it returns as (n,) as a binary one does)."""
+
+    def __init__(self, classes: NDArray[Any]) -> None:
+        self.classes = classes
+
+    def fit(self, x: NDArray[np.float64], y: Any = None) -> _DecisionsPassThrough:
+        self.classes_ = np.asarray(self.classes)
+        self.n_features_in_ = np.asarray(x).shape[1]
+        return self
+
+    def decision_function(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        values = np.asarray(x, dtype=np.float64)
+        return values[:, 0] if len(self.classes_) == 2 else values
+
+    def predict(self, x: NDArray[np.float64]) -> NDArray[Any]:
+        values = np.asarray(x, dtype=np.float64)
+        if len(self.classes_) == 2:
+            labels: NDArray[Any] = self.classes_[(values[:, 0] > 0).astype(np.intp)]
+            return labels
+        labels = self.classes_[np.argmax(values, axis=1)]
+        return labels
+
+
+def sigmoid_on_decisions(
+    estimator: Any,
+    decisions: NDArray[np.float64],
+    y: NDArray[Any],
+    splits: list[tuple[NDArray[np.intp], NDArray[np.intp]]],
+) -> CalibratedClassifierCV:
+    """``CalibratedClassifierCV(estimator, method="sigmoid", cv=splits, ensemble=False)`` as
+    if fit, without its fits: the maps are fit on the given out-of-fold ``decisions``.
+
+    ``estimator`` is fitted on all rows (its ``decision_function`` is what the maps read);
+    ``decisions`` (n, k) (or (n, 1) for two classes, classes sorted) are its out-of-fold
+    values on ``splits``; y (n,) the labels. sklearn fits the one-vs-rest Platt maps on them
+    (through a frozen pass-through) and its ``predict_proba`` applies and normalises them on
+    the estimator's decisions, exactly as a fitted ``ensemble=False`` calibrator does.
+    """
+    classes = np.unique(y)
+    values = np.asarray(decisions, dtype=np.float64)
+    width = 1 if len(classes) == 2 else len(classes)
+    if values.shape != (len(y), width) or list(estimator.classes_) != list(classes):
+        raise ConfigError(
+            f"decisions have shape {values.shape} for {len(y)} rows of {len(classes)} classes "
+            f"(estimator classes {list(estimator.classes_)}); pass its out-of-fold decisions"
+        )
+    rows = np.arange(len(y))
+    # FrozenEstimator ignores fit, and one all-rows split hands the calibrator every row
+    base = FrozenEstimator(_DecisionsPassThrough(classes).fit(values))
+    calibrated = CalibratedClassifierCV(base, method="sigmoid", cv=[(rows, rows)])
+    calibrated.fit(values, y)
+    # the fitted map pair reads the real estimator's decisions from now on
+    calibrated.calibrated_classifiers_[0].estimator = estimator
+    calibrated.set_params(estimator=clone(estimator), cv=list(splits), ensemble=False)
+    calibrated.n_features_in_ = estimator.n_features_in_
+    return calibrated
 
 
 def _validate(
@@ -166,4 +227,9 @@ def calibrate_cross_fitted(
     return result
 
 
-__all__ = ["METHODS", "calibrate_cross_fitted", "expected_calibration_error"]
+__all__ = [
+    "METHODS",
+    "calibrate_cross_fitted",
+    "expected_calibration_error",
+    "sigmoid_on_decisions",
+]

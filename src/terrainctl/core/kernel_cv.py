@@ -51,6 +51,23 @@ def fold_scores(
     jobs: int,
 ) -> list[list[float]]:
     """Accuracy on every fold for every point (``applies`` must hold): (points, folds)."""
+    return fold_fits(pipeline, points, features, y, splits, jobs)[0]
+
+
+def fold_fits(
+    pipeline: Any,
+    points: list[dict[str, Any]],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    splits: list[tuple[NDArray[np.intp], NDArray[np.intp]]],
+    jobs: int,
+    *,
+    decide: bool = False,
+) -> tuple[list[list[float]], list[NDArray[np.float64] | None] | None]:
+    """Fold accuracies (points, folds) and, with ``decide``, each point's out-of-fold
+    ``decision_function`` values: (n, k) in sorted class order ((n, 1) for two classes),
+    None for a point whose folds' training parts lack a class. The folds must cover every
+    row once."""
     from joblib import Parallel, delayed
     from sklearn.base import clone
     from sklearn.svm import SVC
@@ -62,6 +79,7 @@ def fold_scores(
         g: [i for i, p in enumerate(points) if float(p.get("clf__gamma", clf.gamma)) == g]
         for g in gammas
     }
+    n_classes = len(np.unique(y))
 
     def distances(fold: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         train, test = splits[fold]
@@ -73,7 +91,7 @@ def fold_scores(
     pool = Parallel(n_jobs=jobs, prefer="threads")
     cached = pool(delayed(distances)(f) for f in range(len(splits)))
 
-    def run(fold: int, gamma: float) -> list[tuple[int, float]]:
+    def run(fold: int, gamma: float) -> list[tuple[int, float, NDArray[np.float64] | None]]:
         train, test = splits[fold]
         k_train = np.exp(-gamma * cached[fold][0])
         k_test = np.exp(-gamma * cached[fold][1])
@@ -81,13 +99,30 @@ def fold_scores(
         for i in by_gamma[gamma]:
             C = float(points[i].get("clf__C", clf.C))  # noqa: N806
             model = SVC(**(base | {"C": C})).fit(k_train, y[train])
-            scores.append((i, float(np.mean(model.predict(k_test) == y[test]))))
+            accuracy = float(np.mean(model.predict(k_test) == y[test]))
+            decided = None
+            if decide and len(model.classes_) == n_classes:
+                decided = np.asarray(model.decision_function(k_test), dtype=np.float64)
+            scores.append((i, accuracy, decided))
         return scores
 
     tasks = [(f, g) for f in range(len(splits)) for g in gammas]
     results = pool(delayed(run)(f, g) for f, g in tasks)
     table = np.zeros((len(points), len(splits)))
+    width = 1 if n_classes == 2 else n_classes
+    decisions: list[NDArray[np.float64] | None] = [np.empty((len(y), width)) for _ in points]
     for (fold, _), scores in zip(tasks, results, strict=True):
-        for i, value in scores:
+        for i, value, decided in scores:
             table[i, fold] = value
-    return [[float(v) for v in row] for row in table]
+            out = decisions[i]
+            if out is not None:
+                decisions[i] = None if decided is None else _put(out, splits[fold][1], decided)
+    rows = [[float(v) for v in row] for row in table]
+    return rows, decisions if decide else None
+
+
+def _put(
+    out: NDArray[np.float64], rows: NDArray[np.intp], values: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    out[rows] = values.reshape(len(rows), -1)
+    return out

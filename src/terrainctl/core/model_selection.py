@@ -118,22 +118,73 @@ def _threads() -> Iterator[None]:
         yield
 
 
-def _fold_scores(
-    pipeline: Any, features: NDArray[Any], y: NDArray[Any], splits: Splits, jobs: int
-) -> list[float]:
-    from sklearn.model_selection import cross_val_score
+Decisions = NDArray[np.float64]
+
+
+def _fold_fit(
+    pipeline: Any,
+    features: NDArray[Any],
+    y: NDArray[Any],
+    train: NDArray[np.intp],
+    test: NDArray[np.intp],
+    decide: bool,
+) -> tuple[float, Decisions | None]:
+    """Accuracy of ``pipeline`` fit on ``train``, scored on ``test`` (cross_val_score's
+    "accuracy"), and with ``decide`` its (len(test), m) ``decision_function`` values (None
+    when the training part lacks a class: the columns would not line up)."""
+    from sklearn.metrics import accuracy_score
+
+    pipeline.fit(features[train], y[train])
+    x_test = features[test]
+    accuracy = float(accuracy_score(y[test], pipeline.predict(x_test)))
+    if not decide or len(pipeline.classes_) != len(np.unique(y)):
+        return accuracy, None
+    decided = np.asarray(pipeline.decision_function(x_test), dtype=np.float64)
+    return accuracy, decided.reshape(len(test), -1)
+
+
+def _fold_fits(
+    pipeline: Any,
+    features: NDArray[Any],
+    y: NDArray[Any],
+    splits: Splits,
+    jobs: int,
+    decide: bool = False,
+) -> tuple[list[float], Decisions | None]:
+    """Fold accuracies of one point and, with ``decide``, its (n, m) out-of-fold decisions
+    (m = number of classes, 1 for two; None if a fold's training part lacks a class).
+    ``splits`` must cover every row once when ``decide``."""
+    from sklearn.base import clone
+    from sklearn.utils.parallel import Parallel, delayed
 
     with _quiet_fit():
-        scores = cross_val_score(
-            pipeline, features, y, cv=splits, n_jobs=jobs, scoring="accuracy", error_score="raise"
+        results = Parallel(n_jobs=jobs)(
+            delayed(_fold_fit)(clone(pipeline), features, y, train, test, decide)
+            for train, test in splits
         )
-    return [float(s) for s in scores]
+    scores = [score for score, _ in results]
+    if not decide or any(decided is None for _, decided in results):
+        return scores, None
+    first = results[0][1]
+    assert first is not None
+    out = np.empty((len(y), first.shape[1]))
+    for (_, test), (_, decided) in zip(splits, results, strict=True):
+        out[test] = decided
+    return scores, out
+
+
+def _covers(splits: Splits, n: int) -> bool:
+    """Whether the test parts of ``splits`` hold every row of ``n`` exactly once."""
+    tested = np.sort(np.concatenate([test for _, test in splits]))
+    return bool(np.array_equal(tested, np.arange(n)))
 
 
 def _calibrated(
     pipeline: Any, y: NDArray[Any], groups: NDArray[Any], seed: int, jobs: int = 1
 ) -> tuple[Any, dict[str, Any]]:
-    """Wrap the pipeline's SVM (or ridge) in CalibratedClassifierCV with grouped inner folds."""
+    """Wrap the pipeline's SVM (or ridge) in CalibratedClassifierCV with grouped inner folds
+    (its own cross-validation fits: used where the selection's decisions cannot serve — the
+    out-of-fold models of ``out_of_fold``, stratified selection folds)."""
     from sklearn.calibration import CalibratedClassifierCV
 
     per_class = min(groups_per_class(y, groups).values())
@@ -145,7 +196,8 @@ def _calibrated(
         "clf",
         CalibratedClassifierCV(clf, method="sigmoid", cv=splits, ensemble=False, n_jobs=jobs),
     )
-    return pipeline, {"method": "sigmoid", "folds": protocol, "n_folds": len(splits)}
+    info = {"method": "sigmoid", "folds": protocol, "n_folds": len(splits), "decisions": "inner"}
+    return pipeline, info
 
 
 SEARCHES = ("fast", "full")
@@ -195,6 +247,10 @@ class Selection:
     cv: dict[str, Any]
     splits: Splits
     search: dict[str, Any]
+    # (n, m) out-of-fold decision_function values of the chosen point on ``splits``
+    # (sorted class order, m = 1 for two classes), for models calibrated after selection;
+    # None for the others or when a fold's training part lacks a class
+    decisions: Decisions | None = None
 
 
 def _score_points(
@@ -205,24 +261,47 @@ def _score_points(
     splits: Splits,
     jobs: int,
     failures: list[str],
-) -> list[list[float] | None]:
-    """Fold scores of each point (None: this point cannot be fit; the reason is appended)."""
+    decide: bool = False,
+) -> tuple[list[list[float] | None], tuple[int, Decisions | None] | None]:
+    """Fold scores of each point (None: this point cannot be fit; the reason is appended)
+    and, with ``decide``, the best point's index (highest mean, first of ties) and its
+    out-of-fold decisions — only the best one's are kept."""
     from sklearn.base import clone
 
     from terrainctl.core import kernel_cv
 
     if kernel_cv.applies(base, points, len(y)):
         with _quiet_fit():
-            return list(kernel_cv.fold_scores(base, points, features, y, splits, jobs))
-    scored: list[list[float] | None] = []
+            table, decided = kernel_cv.fold_fits(
+                base, points, features, y, splits, jobs, decide=decide
+            )
+        scored: list[list[float] | None] = list(table)
+        best = _best_of(scored)
+        if not decide or best is None or decided is None:
+            return scored, None
+        return scored, (best, decided[best])
+    scored = []
+    kept: tuple[int, Decisions | None] | None = None
     for params in points:
         try:
-            scored.append(_fold_scores(clone(base).set_params(**params), features, y, splits, jobs))
+            scores, decisions = _fold_fits(
+                clone(base).set_params(**params), features, y, splits, jobs, decide
+            )
         except (ValueError, NotImplementedError, np.linalg.LinAlgError) as err:
             # e.g. a QDA without shrinkage on a class with fewer samples than features
             failures.append(f"{type(err).__name__}: {str(err).splitlines()[0]}")
             scored.append(None)
-    return scored
+            continue
+        scored.append(scores)
+        if decide and _best_of(scored) == len(scored) - 1:
+            kept = (len(scored) - 1, decisions)
+    return scored, kept
+
+
+def _best_of(scored: list[list[float] | None]) -> int | None:
+    """Index of the highest mean score (the first of ties), None if none was scored."""
+    means = [(float(np.mean(s)), -i) for i, s in enumerate(scored) if s is not None]
+    return -max(means)[1] if means else None
 
 
 def select(
@@ -264,13 +343,21 @@ def select(
     rounds = [_coarse(sizes)] if fast else [everything]
     scored: dict[tuple[int, ...], list[float] | None] = {}
     failures: list[str] = []
+    # only the best point's out-of-fold decisions are kept, batch by batch
+    decide = spec.calibrate and _covers(splits, len(y))
+    kept: dict[tuple[int, ...], Decisions | None] = {}
 
     def run(batch: list[tuple[int, ...]]) -> None:
         points = [{k: values[a][i] for a, (k, i) in enumerate(zip(keys, p, strict=True))}
                   for p in batch]  # fmt: skip
-        for p, scores in zip(batch, _score_points(base, points, features, y, splits, jobs,
-                                                  failures), strict=True):  # fmt: skip
+        results, best = _score_points(base, points, features, y, splits, jobs, failures, decide)
+        for p, scores in zip(batch, results, strict=True):
             scored[p] = scores
+        if best is not None:
+            kept[batch[best[0]]] = best[1]
+            top = ranked()[0]
+            for p in [p for p in kept if p != top]:
+                del kept[p]
         if on_candidate is not None:
             on_candidate(len(scored), len(scored) if fast else len(everything))
 
@@ -290,12 +377,13 @@ def select(
                 break
             run(sorted(extra, key=order.__getitem__))
             tops = ranked()[:1]
-    candidates = []
+    candidates, where = [], []
     for p in sorted(scored, key=order.__getitem__):
         scores = scored[p]
         if scores is not None:
             params = {k: values[a][i] for a, (k, i) in enumerate(zip(keys, p, strict=True))}
             candidates.append(Candidate(params, scores))
+            where.append(p)
     if not candidates and grid is None and spec.fallback is not None:
         reason = (failures[-1] if failures else "no grid point").split(". ")[0]
         again = select(
@@ -323,7 +411,7 @@ def select(
         "n_groups": len(set(groups.tolist())),
     }
     info = {"search": "fast" if fast else "full", "n_points": len(everything)}
-    return Selection(spec, candidates, chosen, cv, splits, info)
+    return Selection(spec, candidates, chosen, cv, splits, info, kept.get(where[best]))
 
 
 def final_pipeline(
@@ -343,6 +431,37 @@ def final_pipeline(
     if spec.calibrate:
         return _calibrated(final, y, groups, seed, jobs)
     return final, {"method": "native"}
+
+
+def _calibrated_on_selection(
+    spec: ModelSpec,
+    params: dict[str, Any],
+    features: NDArray[np.float64],
+    y: NDArray[Any],
+    selection: Selection,
+    *,
+    scaler: str,
+    seed: int,
+) -> tuple[Any, dict[str, Any]]:
+    """The pipeline fit once on all rows, its estimator wrapped in sigmoid maps fit on the
+    selection's out-of-fold decisions of the chosen point (grouped folds): no more fits."""
+    from sklearn.base import clone
+
+    from terrainctl.core.calibration import sigmoid_on_decisions
+
+    assert selection.decisions is not None
+    final = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
+    with _quiet_fit():
+        final.fit(features, y)
+    clf = final.steps[-1][1]
+    final.steps[-1] = ("clf", sigmoid_on_decisions(clf, selection.decisions, y, selection.splits))
+    probability = {
+        "method": "sigmoid",
+        "folds": "grouped",
+        "n_folds": len(selection.splits),
+        "decisions": "selection",
+    }
+    return final, probability
 
 
 def fit_model(
@@ -368,6 +487,11 @@ def fit_model(
     ``grid`` overrides the spec's default grid (an empty dict: no search); ``search`` is
     ``fast`` (coarse-to-fine) or ``full``; a given ``selection`` (``select``'s) is reused.
     The reported CV score is the chosen candidate's mean fold accuracy.
+
+    Models with ``calibrate`` (SVMs, ridge) are fit once more, on all rows; their sigmoid
+    maps are fit on the chosen point's out-of-fold decisions on the selection's (grouped)
+    folds. Without those (stratified folds, a fold's training part lacking a class) they
+    are calibrated on grouped inner folds of their own (CalibratedClassifierCV's fits).
     """
     from sklearn.base import clone
 
@@ -390,7 +514,7 @@ def fit_model(
         other_scores = _score_points(
             clone(base), [dict(chosen.params)], features, y,
             cv_splits(other, y, groups, folds=folds, seed=seed), jobs, [],
-        )[0]  # fmt: skip
+        )[0][0]  # fmt: skip
         if other_scores is None:
             msg = f"--leakage-audit: {spec.name} cannot be fit on the {other} folds"
             raise ConfigError(msg)
@@ -400,13 +524,18 @@ def fit_model(
             "stratified": by_protocol["stratified"],
             "optimism": by_protocol["stratified"] - by_protocol["grouped"],
         }
-    final, probability = final_pipeline(
-        spec, chosen.params, y, groups, scaler=scaler, seed=seed, jobs=jobs
-    )
-    with _quiet_fit(), _threads():
-        final.fit(features, y)
-    if spec.calibrate:
-        final.set_params(clf__n_jobs=None)  # the model file does not depend on --jobs
+    if spec.calibrate and selection.decisions is not None and selection.cv["protocol"] == "grouped":
+        final, probability = _calibrated_on_selection(
+            spec, chosen.params, features, y, selection, scaler=scaler, seed=seed
+        )
+    else:
+        final, probability = final_pipeline(
+            spec, chosen.params, y, groups, scaler=scaler, seed=seed, jobs=jobs
+        )
+        with _quiet_fit(), _threads():
+            final.fit(features, y)
+        if spec.calibrate:
+            final.set_params(clf__n_jobs=None)  # the model file does not depend on --jobs
     return FitResult(
         final,
         classes,

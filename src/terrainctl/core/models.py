@@ -3,8 +3,9 @@
 Every model is a :class:`~sklearn.pipeline.Pipeline` ``scale → [map →] clf`` whose last step
 has ``predict_proba`` (fusion needs probabilities). SVMs and ridge select their
 hyper-parameters on the plain decisions; the saved model wraps the chosen estimator in
-:class:`~sklearn.calibration.CalibratedClassifierCV` (sigmoid, grouped inner folds,
-``ensemble=False``), so its probabilities are Platt-calibrated on held-out groups.
+:class:`~sklearn.calibration.CalibratedClassifierCV` (sigmoid, ``ensemble=False``) whose
+Platt maps are fit on the selection's out-of-fold decisions (grouped folds), so its
+probabilities are calibrated on held-out groups.
 
 Selection (folds, grid, fit, repeated splits) lives in :mod:`terrainctl.core.model_selection`.
 """
