@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_features as bf  # type: ignore[import-not-found, unused-ignore]
+import bench_train as bt  # type: ignore[import-not-found, unused-ignore]
 
 OUT = Path(__file__).resolve().parent / "out" / "all"
 T0_NS = 1_700_000_000_000_000_000
@@ -400,11 +401,36 @@ def cloud_rows(repeat: int, n: int) -> None:
         statistics.median(times["ours"]) * 1e3 <= 10, before)  # fmt: skip
 
 
+def train_rows(repeat: int, sizes: tuple[int, ...]) -> None:
+    """One svm-rbf fit at fixed C, gamma: the saved-model path (selection excluded) against
+    plain sklearn; main's inner-fold calibration beside it (bench_train.py part (f))."""
+    for n in sizes:
+        before = load()
+        ways = bt.one_fit_ways(n, jobs=2)
+
+        def timed(fn: Callable[[], None]) -> Callable[[], float]:
+            def run() -> float:
+                start = time.perf_counter()
+                fn()
+                return time.perf_counter() - start
+
+            return run
+
+        times = interleave({name: timed(fn) for name, fn in ways.items()}, repeat)
+        ratio = statistics.median(times["terrainctl"]) / statistics.median(times["sklearn"])
+        main_ratio = statistics.median(times["main"]) / statistics.median(times["sklearn"])
+        row(f"train one svm-rbf fit (C 8, gamma 2^-7), {n:,} rows x 168, 12 classes, --jobs 2",
+            spread(times["terrainctl"]) + f" s (main's inner-fold calibration "
+            f"{spread(times['main'])} s, {main_ratio:.2f}x)",
+            "MinMaxScaler → SVC fit " + spread(times["sklearn"]) + " s", ratio, "<= 1.2x",
+            ratio <= 1.2, before)  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="small inputs, 2 repeats")
-    parser.add_argument("--only", default="startup,ingest,depth,tactile,quadtree,cloud")
+    parser.add_argument("--only", default="startup,ingest,depth,tactile,quadtree,cloud,train")
     args = parser.parse_args()
     repeat = 2 if args.quick else args.repeat
     only = set(args.only.split(","))
@@ -429,6 +455,8 @@ def main() -> int:
         quadtree_rows(repeat, 32 if args.quick else 128)
     if "cloud" in only:
         cloud_rows(repeat, 3 if args.quick else 8)
+    if "train" in only:
+        train_rows(repeat, (1000,) if args.quick else (4000, 16000))
     print(f"done; load average {load()}")
     return 0
 

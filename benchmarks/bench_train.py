@@ -1,7 +1,7 @@
 """Training time: fast vs full svm-rbf selection at 2.7k x 200, the seed-000-scale grid
 search, and a 20,000-sample table.
 
-    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--parts s,a,b,j]
+    python benchmarks/bench_train.py [--repeats 3] [--jobs 2] [--only-fast] [--parts s,a,b,j,f]
 
 (s) 2,720 windows x 200 features x 5 classes from 68 runs (the issue-11 wheeled-robot
     table's shape), + 680 windows of 17 held-out runs: ``train``'s svm-rbf selection with
@@ -26,6 +26,13 @@ search, and a 20,000-sample table.
     iterations, 2 grid points) on 6,000 windows (the default uses loky processes, as
     before). Each timing is a fresh process (worker start-up counted, interpreter start
     not); medians of --repeats, variants interleaved.
+(f) one svm-rbf fit at fixed C = 8, gamma = 2^-7 on 4,000 and 16,000 rows x 168 features x
+    12 classes (runs of 6 rows, grouped 5-fold): the saved-model path as ``train`` builds it
+    after selection (``fit_model`` given the selection: the final fit + sigmoid maps on the
+    selection's out-of-fold decisions), main's path before it (``final_pipeline``:
+    CalibratedClassifierCV's 5 grouped inner fits + the final fit, --jobs threads) and plain
+    scikit-learn ``MinMaxScaler → SVC`` with the same params; interleaved, median [min-max].
+    The selection runs once per size, untimed.
 Data: scikit-learn's make_classification (seeded) with a per-run offset, so grouped
 folds mean something. This machine is shared: read ratios, not absolute seconds.
 """
@@ -35,6 +42,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -272,10 +280,75 @@ def jobs_default(repeats: int) -> None:
               f"default/sklearn {med['default'] / med['sklearn']:.2f}x")  # fmt: skip
 
 
+ONE_FIT = {"clf__C": 8.0, "clf__gamma": 2.0**-7}
+
+
+def one_fit_ways(n: int, jobs: int) -> dict[str, Callable[[], None]]:
+    """The ways of fitting one svm-rbf of (f) on ``n`` rows: sklearn, terrainctl, main."""
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import MinMaxScaler
+    from sklearn.svm import SVC
+
+    from terrainctl.core import model_selection as ms
+    from terrainctl.core.models import MODELS
+
+    x, y, groups = _table(n, 3)
+    spec = MODELS["svm-rbf"]
+    grid = {k: [v] for k, v in ONE_FIT.items()}
+    selection = ms.select(spec, x, y, groups, grid=grid, folds=5, seed=0, jobs=jobs)
+
+    def ours() -> None:
+        ms.fit_model(spec, x, y, groups, seed=0, jobs=jobs, selection=selection)
+
+    def main_path() -> None:  # fit_model's calibrated fit before: inner folds + final
+        final, _ = ms.final_pipeline(spec, ONE_FIT, y, groups, scaler="minmax", seed=0, jobs=jobs)
+        with ms._quiet_fit(), ms._threads():
+            final.fit(x, y)
+
+    def plain() -> None:
+        params = {"C": ONE_FIT["clf__C"], "gamma": ONE_FIT["clf__gamma"]}
+        Pipeline([("scale", MinMaxScaler()), ("clf", SVC(**params))]).fit(x, y)
+
+    return {"sklearn": plain, "terrainctl": ours, "main": main_path}
+
+
+def one_fit(n: int, repeats: int, jobs: int) -> dict[str, list[float]]:
+    """Seconds per repeat of each way of fitting one svm-rbf (see (f)), interleaved."""
+    ways = one_fit_ways(n, jobs)
+    times: dict[str, list[float]] = {w: [] for w in ways}
+    for r in range(repeats):
+        for way in list(ways) if r % 2 == 0 else list(ways)[::-1]:
+            start = time.perf_counter()
+            ways[way]()
+            times[way].append(time.perf_counter() - start)
+    return times
+
+
+def one_fit_rows(repeats: int, jobs: int) -> None:
+    import os
+
+    print(f"(f) one svm-rbf fit, C = 8, gamma = 2^-7, 168 features, 12 classes, --jobs {jobs}:")
+    for n in (4000, 16000):
+        before = os.getloadavg()[0]
+        times = one_fit(n, repeats, jobs)
+        med = {w: statistics.median(t) for w, t in times.items()}
+        cells = "  ".join(
+            f"{w} {med[w]:6.2f} s [{min(t):.2f}-{max(t):.2f}]" for w, t in times.items()
+        )
+        ratio = med["terrainctl"] / med["sklearn"]
+        print(
+            f"    {n:6d} rows: {cells}  terrainctl/sklearn {ratio:.2f}x"
+            f"  main/sklearn {med['main'] / med['sklearn']:.2f}x  load {before:.2f} -> "
+            f"{os.getloadavg()[0]:.2f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--parts", default="s,a,b,j", help="which of (s), (a), (b), (j) to run")
+    parser.add_argument(
+        "--parts", default="s,a,b,j,f", help="which of (s), (a), (b), (j), (f) to run"
+    )
     parser.add_argument("--one-jobs", nargs=2, help=argparse.SUPPRESS)  # (j)'s child process
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--only-fast", action="store_true", help="(s) without the full grids")
@@ -292,6 +365,8 @@ def main() -> None:
         large()
     if "j" in parts:
         jobs_default(args.repeats)
+    if "f" in parts:
+        one_fit_rows(args.repeats, args.jobs)
 
 
 if __name__ == "__main__":

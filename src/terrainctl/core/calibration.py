@@ -15,6 +15,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupKFold
+from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]  # sklearn dep
 
 from terrainctl.errors import ConfigError
 
@@ -94,7 +95,10 @@ def sigmoid_on_decisions(
     # FrozenEstimator ignores fit, and one all-rows split hands the calibrator every row
     base = FrozenEstimator(_DecisionsPassThrough(classes).fit(values))
     calibrated = CalibratedClassifierCV(base, method="sigmoid", cv=[(rows, rows)])
-    calibrated.fit(values, y)
+    # one BLAS thread: each map is an L-BFGS fit of 2 parameters, whose tiny vector ops
+    # ran 2-3x slower waiting for a second (busy) thread
+    with threadpool_limits(limits=1, user_api="blas"):
+        calibrated.fit(values, y)
     # the fitted map pair reads the real estimator's decisions from now on
     calibrated.calibrated_classifiers_[0].estimator = estimator
     calibrated.set_params(estimator=clone(estimator), cv=list(splits), ensemble=False)
