@@ -22,6 +22,7 @@ tiles share one :class:`Look` (a pebble-print glaze) but not their :class:`Shape
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,18 +157,31 @@ def grid_xy() -> tuple[F64, F64]:
     return x, y
 
 
-def random_field(
-    rng: np.random.Generator, corr_m: float, slope: float, aniso: float = 1.0, angle: float = 0.0
-) -> F64:
-    """Zero-mean, unit-RMS Gaussian field (N, N), PSD ∝ (1 + (k·corr)²)^-slope; ``aniso``
-    stretches the correlation length along direction ``angle`` (rad)."""
+@functools.lru_cache(maxsize=16)
+def _amplitude(corr_m: float, slope: float, aniso: float, angle: float = 0.0) -> F64:
+    """sqrt(PSD) (N, N) of :func:`random_field` on the FFT grid (read-only)."""
     k = 2 * np.pi * np.fft.fftfreq(GRID_N, GRID_DX)
     kx, ky = np.meshgrid(k, k)
     ku = kx * np.cos(angle) + ky * np.sin(angle)
     kv = -kx * np.sin(angle) + ky * np.cos(angle)
     psd = (1.0 + (ku * corr_m * aniso) ** 2 + (kv * corr_m) ** 2) ** (-slope)
+    out: F64 = np.sqrt(psd)
+    out.flags.writeable = False
+    return out
+
+
+def random_field(
+    rng: np.random.Generator, corr_m: float, slope: float, aniso: float = 1.0, angle: float = 0.0
+) -> F64:
+    """Zero-mean, unit-RMS Gaussian field (N, N), PSD ∝ (1 + (k·corr)²)^-slope; ``aniso``
+    stretches the correlation length along direction ``angle`` (rad)."""
+    # the filters of angle 0 (all but the fibres') are few per terrain: kept, not recomputed
+    if angle == 0.0:
+        amplitude = _amplitude(corr_m, slope, aniso)
+    else:
+        amplitude = _amplitude.__wrapped__(corr_m, slope, aniso, angle)
     white = rng.standard_normal((GRID_N, GRID_N))
-    field = np.real(np.fft.ifft2(np.fft.fft2(white) * np.sqrt(psd)))
+    field = np.real(np.fft.ifft2(np.fft.fft2(white) * amplitude))
     field -= field.mean()
     sd = float(field.std())
     return field / sd if sd > 0 else field
@@ -191,10 +205,12 @@ def stones(
     height = np.full((GRID_N, GRID_N), -0.5 * aspect * size_m)
     ids = np.full((GRID_N, GRID_N), -1, dtype=np.int64)
     origin = (GRID_N - 1) / 2
-    for i in range(count):
+    # every stone's window of cells, [lo, hi) per axis, as Python ints (cheap in the loop)
+    lows = np.floor((centre - diam[:, None] / 2) / GRID_DX + origin).astype(int).clip(0, GRID_N)
+    highs = np.ceil((centre + diam[:, None] / 2) / GRID_DX + origin + 1).astype(int)
+    highs = highs.clip(0, GRID_N)
+    for i, (lo, hi) in enumerate(zip(lows.tolist(), highs.tolist(), strict=True)):
         a = diam[i] / 2
-        lo = np.floor((centre[i] - a) / GRID_DX + origin).astype(int).clip(0, GRID_N)
-        hi = np.ceil((centre[i] + a) / GRID_DX + origin + 1).astype(int).clip(0, GRID_N)
         if hi[0] <= lo[0] or hi[1] <= lo[1]:
             continue
         xs = (np.arange(lo[0], hi[0]) - origin) * GRID_DX - centre[i, 0]

@@ -110,17 +110,19 @@ class Light:
 def sample(grid: F64, x: F64, y: F64) -> F64:
     """Bilinear samples of a ground-grid array (N, N, ...) at ground points x, y (...) m."""
     o = (GRID_N - 1) / 2
-    gx = np.clip(x / GRID_DX + o, 0.0, GRID_N - 1.001)
-    gy = np.clip(y / GRID_DX + o, 0.0, GRID_N - 1.001)
+    gx = np.clip(x / GRID_DX + o, 0.0, GRID_N - 1.001).ravel()
+    gy = np.clip(y / GRID_DX + o, 0.0, GRID_N - 1.001).ravel()
     ix, iy = gx.astype(np.int64), gy.astype(np.int64)
     fx, fy = gx - ix, gy - iy
-    flat = grid.reshape(GRID_N * GRID_N, -1)
-    i = (iy * GRID_N + ix).ravel()
-    w = [((1 - fx) * (1 - fy)).ravel(), (fx * (1 - fy)).ravel(), ((1 - fx) * fy).ravel(),
-         (fx * fy).ravel()]  # fmt: skip
-    out = sum(
-        flat[i + d] * wk[:, None] for d, wk in zip((0, 1, GRID_N, GRID_N + 1), w, strict=True)
-    )
+    i = iy * GRID_N + ix
+    w = [(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy]
+    offsets = (0, 1, GRID_N, GRID_N + 1)
+    if grid.ndim == 2:  # one channel: 1-D gathers (the same products and sum, faster)
+        flat = grid.ravel()
+        out = sum(flat.take(i + d) * wk for d, wk in zip(offsets, w, strict=True))
+    else:
+        rows = grid.reshape(GRID_N * GRID_N, -1)
+        out = sum(rows.take(i + d, axis=0) * wk[:, None] for d, wk in zip(offsets, w, strict=True))
     return np.asarray(out, dtype=np.float64).reshape(*x.shape, *grid.shape[2:])
 
 
@@ -133,9 +135,16 @@ def first_hit(h: F64, origin: F64, dirs: F64) -> F64:
     t_top = (hi_h - origin[2]) / dirs[:, 2]
     t_bot = (lo_h - origin[2]) / dirs[:, 2]
     ts = t_top + (t_bot - t_top) * np.linspace(0.0, 1.0, steps)[:, None]
-    pts = origin + ts[..., None] * dirs
-    below = pts[..., 2] <= sample(h, pts[..., 0], pts[..., 1])
-    k = np.argmax(below, axis=0)
+    # k: the first step below the ground (0 if none), marching only the rays not yet below
+    k = np.zeros(dirs.shape[0], dtype=np.int64)
+    todo = np.arange(dirs.shape[0])
+    for j in range(steps):
+        pts = origin + ts[j, todo][:, None] * dirs[todo]
+        below = pts[:, 2] <= sample(h, pts[:, 0], pts[:, 1])
+        k[todo[below]] = j
+        todo = todo[~below]
+        if not todo.size:
+            break
     cols = np.arange(dirs.shape[0])
     lo, hi = ts[np.maximum(k - 1, 0), cols], ts[k, cols]
     for _ in range(10):
@@ -182,11 +191,11 @@ def _blur(img: F64, sigma: float) -> F64:
 
 def kinect_cloud(
     h: F64, pose: Pose, rng: np.random.Generator, *, dropout: float,
-    crop_half_m: float = CROP_HALF_M,
+    crop_half_m: float = CROP_HALF_M, normal_map: F64 | None = None,
 ) -> NDArray[np.float32]:  # fmt: skip
     """Kinect point cloud (M, 3) float32 m in frame ``kinect_depth`` of the ground ``h``
     within ±``crop_half_m`` of the spot; missing returns are NaN rows; ``dropout`` is the
-    fraction of IR-dropout blobs."""
+    fraction of IR-dropout blobs; ``normal_map`` is ``normals(h)`` if already computed."""
     centre, rot = pose.frame()
     c = crop_half_m
     corners = np.array([[sx, sy, sz] for sx in (-c, c) for sy in (-c, c)
@@ -204,7 +213,7 @@ def kinect_cloud(
     projector = centre + BASELINE_M * rot[:, 0]
     to_proj = projector - hit
     shadow = occluded(h, hit, to_proj / np.linalg.norm(to_proj, axis=1, keepdims=True))
-    n = sample(normals(h), hit[:, 0], hit[:, 1])
+    n = sample(normals(h) if normal_map is None else normal_map, hit[:, 0], hit[:, 1])
     cos = -np.sum(n * flat, axis=1) / np.linalg.norm(flat, axis=1)
     shape = u.shape
     disp = _blur((BF / t).reshape(shape), WINDOW_PX)
@@ -271,16 +280,18 @@ def spot_light(sess: dict[str, float], rng: np.random.Generator) -> Light:
 
 
 def kinect_rgb(
-    h: F64, alb: F64, p: SurfaceParams, pose: Pose, light: Light, rng: np.random.Generator
-) -> NDArray[np.uint8]:
-    """The RGB crop (RGB_H, RGB_W, 3) uint8 of ground ``h`` with albedo ``alb`` (N, N, 3)."""
+    h: F64, alb: F64, p: SurfaceParams, pose: Pose, light: Light, rng: np.random.Generator,
+    normal_map: F64 | None = None,
+) -> NDArray[np.uint8]:  # fmt: skip
+    """The RGB crop (RGB_H, RGB_W, 3) uint8 of ground ``h`` with albedo ``alb`` (N, N, 3);
+    ``normal_map`` is ``normals(h)`` if already computed."""
     u, v = np.meshgrid(np.arange(RGB_W) + CX - (RGB_W - 1) / 2,
                        np.arange(RGB_H) + CY - (RGB_H - 1) / 2)  # fmt: skip
     centre, dirs, _ = _rays(pose, u.astype(np.float64), v.astype(np.float64))
     flat = dirs.reshape(-1, 3)
     hit = centre + first_hit(h, centre, flat)[:, None] * flat
     x, y = hit[:, 0], hit[:, 1]
-    n = sample(normals(h), x, y)
+    n = sample(normals(h) if normal_map is None else normal_map, x, y)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     ao = np.exp(-np.maximum(_blur(h, 8.0) - h, 0.0) / 0.004)
     toward = np.broadcast_to(light.direction, hit.shape)
@@ -333,8 +344,9 @@ def vision_spot(
     surf = surface(p, rng, jitter)
     alb = albedo(p, surf, rng)
     drop = p.dropout * (DAYLIGHT_DROPOUT if light == "daylight" else 1.0)
-    cloud = kinect_cloud(surf.height, pose, rng, dropout=drop)
-    rgb = kinect_rgb(surf.height, alb, p, pose, spot_light(sess, rng), rng)
+    normal_map = normals(surf.height)  # both cameras shade the same ground
+    cloud = kinect_cloud(surf.height, pose, rng, dropout=drop, normal_map=normal_map)
+    rgb = kinect_rgb(surf.height, alb, p, pose, spot_light(sess, rng), rng, normal_map)
     return cloud, rgb
 
 
