@@ -298,6 +298,12 @@ def synth_dataset(
         int | None,
         typer.Option("--runs", help="bounce5: runs per terrain and gait (default: the scale's)."),
     ] = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs", help="walas12: recordings built in parallel, same bytes [default: all cores]."
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -309,12 +315,15 @@ def synth_dataset(
     from terrainctl.stages.synth_dataset import synth_dataset as run_synth
 
     columns = (TextColumn("{task.description}"), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars:
+    with (
+        executor_for(jobs, None) as executor,
+        Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bars,
+    ):
         task = bars.add_task(f"recording {preset}", total=None)
         summary = run_synth(
             out_dir, preset=preset, seed=seed, scale=scale, fmt=fmt,
             on_recording=lambda rec, path: bars.advance(task),
-            cycles_per_run=cycles_per_run, runs=runs,
+            cycles_per_run=cycles_per_run, runs=runs, executor=executor,
         )  # fmt: skip
     if as_json:
         doc = {"out": str(out_dir), "preset": preset, "seed": seed, "scale": scale,

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from terrainctl.errors import ConfigError
+from terrainctl.execution import Executor, ordered
 from terrainctl.io.synth_writer import FORMATS, write_manifest, write_recording
-from terrainctl.synthetic import PRESETS, SCALES, SynthRecording, load_preset
+from terrainctl.synthetic import PRESETS, SCALES, SynthRecording, load_preset, load_tasks
 
 
 @dataclass
@@ -31,11 +32,13 @@ def synth_dataset(
     on_recording: Callable[[SynthRecording, Path], None] | None = None,
     cycles_per_run: int | None = None,
     runs: int | None = None,
+    executor: Executor | None = None,
 ) -> SynthSummary:
     """Write every recording of ``preset`` under ``out`` and a ``manifest.toml`` listing them.
 
     ``cycles_per_run`` / ``runs`` (bounce5 only): gait cycles per run and runs per terrain
-    and gait, instead of the scale's."""
+    and gait, instead of the scale's. With an ``executor``, presets that give ``tasks``
+    (walas12) build their recordings on it; they are written in the same order, same bytes."""
     if preset not in PRESETS:
         msg = f"--preset {preset!r}: unknown (available: {', '.join(sorted(PRESETS))})"
         raise ConfigError(msg)
@@ -58,9 +61,34 @@ def synth_dataset(
         raise ConfigError(msg)
     out.mkdir(parents=True, exist_ok=True)
     summary = SynthSummary(out, preset)
+    tasks = load_tasks(preset) if executor is not None else None
+    recordings: Iterator[SynthRecording]
+    if tasks is not None and executor is not None:
+        recordings = ordered(executor, _build, [(task,) for task in tasks(seed, scale)])
+    else:
+        generate = load_preset(preset)
+        recordings = generate(seed, scale, **options) if options else generate(seed, scale)
+    try:
+        _write_all(recordings, out, fmt, summary, on_recording)
+    finally:  # a failed write cancels the recordings not yet built
+        close = getattr(recordings, "close", None)
+        if close is not None:
+            close()
+    return summary
+
+
+def _build(task: Callable[[], SynthRecording]) -> SynthRecording:
+    return task()
+
+
+def _write_all(
+    recordings: Iterator[SynthRecording],
+    out: Path,
+    fmt: str,
+    summary: SynthSummary,
+    on_recording: Callable[[SynthRecording, Path], None] | None,
+) -> None:
     written: list[tuple[Path, SynthRecording]] = []
-    generate = load_preset(preset)
-    recordings = generate(seed, scale, **options) if options else generate(seed, scale)
     for rec in recordings:
         path = write_recording(rec, out, fmt)
         written.append((path, rec))
@@ -76,4 +104,3 @@ def synth_dataset(
         if on_recording is not None:
             on_recording(rec, path)
     summary.manifest = write_manifest(out, written)
-    return summary

@@ -15,8 +15,9 @@ its own ``group``, so grouped cross-validation never splits one.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 
 from terrainctl.core.terrains import TERRAINS
 from terrainctl.synthetic.streams import SynthRecording
@@ -50,37 +51,50 @@ def _t0(terrain_index: int, kind: int, k: int) -> int:
     return T0_NS + (terrain_index * 100_000 + kind * 50_000 + k * 1_000) * 10**9
 
 
+def _tactile(terrain: str, ti: int, run: int, plan: Walas12Plan, seed: int) -> SynthRecording:
+    split = "test" if run >= plan.runs - plan.test_runs else "train"
+    return SynthRecording(
+        name=f"ft_run{run:02d}",
+        label=terrain,
+        streams=tactile_run(terrain, run=run, n_steps=plan.steps, seed=seed, t0_ns=_t0(ti, 0, run)),
+        split=split,
+        group=f"{terrain}/ft_run{run:02d}",
+        params={"sensor": "ft", "run": run, "steps": plan.steps},
+    )
+
+
+def _vision(terrain: str, ti: int, session: int, plan: Walas12Plan, seed: int) -> SynthRecording:
+    light = LIGHTS[session % 2]
+    split = "test" if session >= plan.sessions - plan.test_sessions else "train"
+    return SynthRecording(
+        name=f"kinect_s{session:02d}",
+        label=terrain,
+        streams=vision_session(
+            terrain,
+            session=session,
+            n_spots=plan.spots,
+            light=light,
+            seed=seed,
+            t0_ns=_t0(ti, 1, session),
+        ),
+        split=split,
+        group=f"{terrain}/kinect_s{session:02d}",
+        params={"sensor": "kinect", "session": session, "light": light},
+    )
+
+
+def tasks(seed: int, scale: str) -> list[Callable[[], SynthRecording]]:
+    """One picklable call per recording, in :func:`generate`'s order (each recording depends
+    on the seed and its own indices only, so they can be built in any process)."""
+    plan = PLANS[scale]
+    out: list[Callable[[], SynthRecording]] = []
+    for ti, terrain in enumerate(TERRAINS):
+        out += [partial(_tactile, terrain, ti, run, plan, seed) for run in range(plan.runs)]
+        out += [partial(_vision, terrain, ti, s, plan, seed) for s in range(plan.sessions)]
+    return out
+
+
 def generate(seed: int, scale: str) -> Iterator[SynthRecording]:
     """Every tactile run and Kinect session of the 12 terrains, terrain by terrain."""
-    plan = PLANS[scale]
-    for ti, terrain in enumerate(TERRAINS):
-        for run in range(plan.runs):
-            split = "test" if run >= plan.runs - plan.test_runs else "train"
-            yield SynthRecording(
-                name=f"ft_run{run:02d}",
-                label=terrain,
-                streams=tactile_run(
-                    terrain, run=run, n_steps=plan.steps, seed=seed, t0_ns=_t0(ti, 0, run)
-                ),
-                split=split,
-                group=f"{terrain}/ft_run{run:02d}",
-                params={"sensor": "ft", "run": run, "steps": plan.steps},
-            )
-        for session in range(plan.sessions):
-            light = LIGHTS[session % 2]
-            split = "test" if session >= plan.sessions - plan.test_sessions else "train"
-            yield SynthRecording(
-                name=f"kinect_s{session:02d}",
-                label=terrain,
-                streams=vision_session(
-                    terrain,
-                    session=session,
-                    n_spots=plan.spots,
-                    light=light,
-                    seed=seed,
-                    t0_ns=_t0(ti, 1, session),
-                ),
-                split=split,
-                group=f"{terrain}/kinect_s{session:02d}",
-                params={"sensor": "kinect", "session": session, "light": light},
-            )
+    for task in tasks(seed, scale):
+        yield task()
