@@ -99,11 +99,11 @@ def fold_fits(
         for i in by_gamma[gamma]:
             C = float(points[i].get("clf__C", clf.C))  # noqa: N806
             model = SVC(**(base | {"C": C})).fit(k_train, y[train])
-            accuracy = float(np.mean(model.predict(k_test) == y[test]))
-            decided = None
             if decide and len(model.classes_) == n_classes:
-                decided = np.asarray(model.decision_function(k_test), dtype=np.float64)
-            scores.append((i, accuracy, decided))
+                predicted, decided = _predict_and_decide(model, k_test)
+            else:
+                predicted, decided = model.predict(k_test), None
+            scores.append((i, float(np.mean(predicted == y[test])), decided))
         return scores
 
     tasks = [(f, g) for f in range(len(splits)) for g in gammas]
@@ -119,6 +119,38 @@ def fold_fits(
                 decisions[i] = None if decided is None else _put(out, splits[fold][1], decided)
     rows = [[float(v) for v in row] for row in table]
     return rows, decisions if decide else None
+
+
+def _predict_and_decide(
+    model: Any, k_test: NDArray[np.float64]
+) -> tuple[NDArray[Any], NDArray[np.float64]]:
+    """``model.predict`` and ``model.decision_function`` (ovr shape) from one pass of
+    LIBSVM's one-vs-one decision values d (pairs (i, j), i < j, in LIBSVM's order):
+    LIBSVM's vote (d > 0: i, else j; the first of the most voted) and scikit-learn's ovr
+    transform (votes for d >= 0 / d < 0 plus confidence sums / (3 (|sum| + 1)); the sums in
+    matrix order, equal to scikit-learn's up to round-off)."""
+    classes = model.classes_
+    if len(classes) == 2:  # scikit-learn's sign: >= 0 is classes[1], as LIBSVM's vote
+        value = np.asarray(model.decision_function(k_test), dtype=np.float64)
+        return classes[(value >= 0).astype(np.intp)], value
+    model.set_params(decision_function_shape="ovo")
+    pairs = np.asarray(model.decision_function(k_test), dtype=np.float64)
+    model.set_params(decision_function_shape="ovr")
+    first, second = _pair_members(len(classes))
+    votes = (pairs > 0) @ first + (pairs <= 0) @ second
+    ovr_votes = (pairs >= 0) @ first + (pairs < 0) @ second
+    sums = pairs @ (first - second)
+    decided = ovr_votes + sums / (3 * (np.abs(sums) + 1))
+    return classes[np.argmax(votes, axis=1)], decided
+
+
+def _pair_members(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(P, k) one-hot of each pair's first class i and of its second class j (i < j)."""
+    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+    first, second = np.zeros((len(pairs), k)), np.zeros((len(pairs), k))
+    for p, (i, j) in enumerate(pairs):
+        first[p, i] = second[p, j] = 1.0
+    return first, second
 
 
 def _put(
