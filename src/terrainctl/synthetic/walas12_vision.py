@@ -126,6 +126,29 @@ def sample(grid: F64, x: F64, y: F64) -> F64:
     return np.asarray(out, dtype=np.float64).reshape(*x.shape, *grid.shape[2:])
 
 
+_TILE = 8  # cells per side of the tiles whose maxima bound the ground (GRID_N = 72 tiles)
+_SLACK = 1e-9  # m, far above the round-off of a bilinear sample (~1e-17 m)
+
+
+def _tile_maxima(h: F64) -> F64:
+    """(GRID_N / _TILE,) ** 2 upper bounds of ``h``: tile t's bound covers its cells and the
+    next tile's, so every cell a bilinear sample in tile t reads (t·8 .. t·8 + 8)."""
+    n = GRID_N // _TILE
+    m = h.reshape(n, _TILE, n, _TILE).max(axis=(1, 3))
+    m[:-1] = np.maximum(m[:-1], m[1:])
+    m[:, :-1] = np.maximum(m[:, :-1], m[:, 1:])
+    return np.asarray(m, dtype=np.float64)
+
+
+def _ceiling(tops: F64, x: F64, y: F64) -> F64:
+    """An upper bound of ``sample(h, x, y)`` (``tops`` = ``_tile_maxima(h)``), same shape as x."""
+    o = (GRID_N - 1) / 2
+    ix = np.clip(x / GRID_DX + o, 0.0, GRID_N - 1.001).astype(np.int64) // _TILE
+    iy = np.clip(y / GRID_DX + o, 0.0, GRID_N - 1.001).astype(np.int64) // _TILE
+    bound: F64 = tops[iy, ix]
+    return bound
+
+
 def first_hit(h: F64, origin: F64, dirs: F64) -> F64:
     """Ray parameter t (R,) of the first hit of rays origin + t·dirs (dirs (R, 3), pointing
     down) with the height map ``h``: a march through the height range in 1 mm steps of
@@ -138,9 +161,13 @@ def first_hit(h: F64, origin: F64, dirs: F64) -> F64:
     # k: the first step below the ground (0 if none), marching only the rays not yet below
     k = np.zeros(dirs.shape[0], dtype=np.int64)
     todo = np.arange(dirs.shape[0])
+    tops = _tile_maxima(h)
     for j in range(steps):
         pts = origin + ts[j, todo][:, None] * dirs[todo]
-        below = pts[:, 2] <= sample(h, pts[:, 0], pts[:, 1])
+        # a point above its tile's highest cell is not below the ground: no sample needed
+        below = pts[:, 2] <= _ceiling(tops, pts[:, 0], pts[:, 1]) + _SLACK
+        near = pts[below]
+        below[below] = near[:, 2] <= sample(h, near[:, 0], near[:, 1])
         k[todo[below]] = j
         todo = todo[~below]
         if not todo.size:
@@ -163,7 +190,10 @@ def occluded(
     s_end = (float(h.max()) - pts[:, 2]) / np.maximum(toward[:, 2], 1e-6)
     s = eps + np.maximum(s_end - eps, 0.0) * np.linspace(0.0, 1.0, steps)[:, None]
     q = pts + s[..., None] * toward
-    hit = q[..., 2] < sample(h, q[..., 0], q[..., 1]) - 0.0005
+    # only points under their tile's highest cell can be under the ground
+    hit = q[..., 2] < _ceiling(_tile_maxima(h), q[..., 0], q[..., 1]) - 0.0005 + _SLACK
+    near = q[hit]
+    hit[hit] = near[:, 2] < sample(h, near[:, 0], near[:, 1]) - 0.0005
     return np.asarray(hit.any(axis=0) & (s_end > eps), dtype=np.bool_)
 
 
