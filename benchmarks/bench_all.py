@@ -403,10 +403,10 @@ def cloud_rows(repeat: int, n: int) -> None:
 
 def train_rows(repeat: int, sizes: tuple[int, ...]) -> None:
     """One svm-rbf fit at fixed C, gamma: the saved-model path (selection excluded) against
-    plain sklearn; main's inner-fold calibration beside it (bench_train.py part (f))."""
+    plain sklearn (bench_train.py part (f) also times the inner-fold calibration before)."""
     for n in sizes:
         before = load()
-        ways = bt.one_fit_ways(n, jobs=2)
+        ways = {k: v for k, v in bt.one_fit_ways(n, jobs=2).items() if k != "main"}
 
         def timed(fn: Callable[[], None]) -> Callable[[], float]:
             def run() -> float:
@@ -418,12 +418,10 @@ def train_rows(repeat: int, sizes: tuple[int, ...]) -> None:
 
         times = interleave({name: timed(fn) for name, fn in ways.items()}, repeat)
         ratio = statistics.median(times["terrainctl"]) / statistics.median(times["sklearn"])
-        main_ratio = statistics.median(times["main"]) / statistics.median(times["sklearn"])
         row(f"train one svm-rbf fit (C 8, gamma 2^-7), {n:,} rows x 168, 12 classes, --jobs 2",
-            spread(times["terrainctl"]) + f" s (main's inner-fold calibration "
-            f"{spread(times['main'])} s, {main_ratio:.2f}x)",
-            "MinMaxScaler → SVC fit " + spread(times["sklearn"]) + " s", ratio, "<= 1.2x",
-            ratio <= 1.2, before)  # fmt: skip
+            spread(times["terrainctl"]) + " s (final fit + sigmoid maps on the selection's "
+            "out-of-fold decisions)", "MinMaxScaler → SVC fit " + spread(times["sklearn"]) + " s",
+            ratio, "<= 1.2x", ratio <= 1.2, before)  # fmt: skip
 
 
 def main() -> int:
