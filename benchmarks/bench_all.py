@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_features as bf  # type: ignore[import-not-found, unused-ignore]
+import bench_train as bt  # type: ignore[import-not-found, unused-ignore]
 
 OUT = Path(__file__).resolve().parent / "out" / "all"
 T0_NS = 1_700_000_000_000_000_000
@@ -455,11 +456,34 @@ def compile_terrainctl() -> None:
     compileall.compile_dir(Path(terrainctl.__file__).parent, quiet=1)
 
 
+def train_rows(repeat: int, sizes: tuple[int, ...]) -> None:
+    """One svm-rbf fit at fixed C, gamma: the saved-model path (selection excluded) against
+    plain sklearn (bench_train.py part (f) also times the inner-fold calibration before)."""
+    for n in sizes:
+        before = load()
+        ways = {k: v for k, v in bt.one_fit_ways(n, jobs=2).items() if k != "main"}
+
+        def timed(fn: Callable[[], None]) -> Callable[[], float]:
+            def run() -> float:
+                start = time.perf_counter()
+                fn()
+                return time.perf_counter() - start
+
+            return run
+
+        times = interleave({name: timed(fn) for name, fn in ways.items()}, repeat)
+        ratio = statistics.median(times["terrainctl"]) / statistics.median(times["sklearn"])
+        row(f"train one svm-rbf fit (C 8, gamma 2^-7), {n:,} rows x 168, 12 classes, --jobs 2",
+            spread(times["terrainctl"]) + " s (final fit + sigmoid maps on the selection's "
+            "out-of-fold decisions)", "MinMaxScaler → SVC fit " + spread(times["sklearn"]) + " s",
+            ratio, "<= 1.2x", ratio <= 1.2, before)  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="small inputs, 2 repeats")
-    parser.add_argument("--only", default="startup,ingest,depth,tactile,quadtree,cloud")
+    parser.add_argument("--only", default="startup,ingest,depth,tactile,quadtree,cloud,train")
     args = parser.parse_args()
     repeat = 2 if args.quick else args.repeat
     only = set(args.only.split(","))
@@ -485,6 +509,8 @@ def main() -> int:
         quadtree_rows(repeat, 32 if args.quick else 128)
     if "cloud" in only:
         cloud_rows(repeat, 3 if args.quick else 8)
+    if "train" in only:
+        train_rows(repeat, (1000,) if args.quick else (4000, 16000))
     print(f"done; load average {load()}")
     return 0
 
