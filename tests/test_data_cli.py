@@ -159,3 +159,34 @@ def test_synth_dataset_jobs_make_the_same_bytes(tmp_path: Path) -> None:
     assert _digests(tmp_path / "one") == _digests(tmp_path / "two")
     code, _, _ = _run("synth-dataset", "-o", tmp_path / "bad", "--preset", "hybrid5", "--jobs", "0")
     assert code == 2 and not (tmp_path / "bad").exists()
+
+
+def test_force_recomputes_the_cache_of_train_evaluate_and_synth_controller(
+    gait_grid: Path, tmp_path: Path
+) -> None:
+    """Given a raw dataset, the second run reuses the cached captures and features; --force
+    ingests and computes them again, and the outputs keep their bytes."""
+    ctl = tmp_path / "controller"
+    cached = ctl / CACHE_DIR / "features" / "accel-trial.parquet"
+    assert _run("synth-controller", gait_grid, "-o", ctl)[0] == 0
+    first, document = cached.stat().st_mtime_ns, (ctl / "controller.json").read_bytes()
+    assert _run("synth-controller", gait_grid, "-o", ctl)[0] == 0
+    assert cached.stat().st_mtime_ns == first
+    assert _run("synth-controller", gait_grid, "-o", ctl, "--force")[0] == 0
+    assert cached.stat().st_mtime_ns != first
+    assert (ctl / "controller.json").read_bytes() == document
+
+    model = tmp_path / "m" / "lda.skops"
+    train = ("train", gait_grid, "-o", model, "--extractor", "accel-trial", "--model", "lda",
+             "--cv", "stratified", "--folds", "2")  # fmt: skip
+    cached = model.parent / CACHE_DIR / "features" / "accel-trial.parquet"
+    assert _run(*train)[0] == 0
+    first, model_bytes = cached.stat().st_mtime_ns, model.read_bytes()
+    assert _run(*train, "--force")[0] == 0
+    assert cached.stat().st_mtime_ns != first and model.read_bytes() == model_bytes
+    second = cached.stat().st_mtime_ns
+    assert _run("evaluate", model, gait_grid, "--json")[0] == 0
+    assert cached.stat().st_mtime_ns == second
+    code, stdout, _ = _run("evaluate", model, gait_grid, "--json", "--force")
+    assert code == 0 and cached.stat().st_mtime_ns != second
+    assert json.loads(stdout)["n_samples"] == 24

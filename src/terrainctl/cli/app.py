@@ -70,6 +70,15 @@ KeepGoingRaw = Annotated[
         help="Given a raw dataset: go on without the recordings that fail to ingest.",
     ),
 ]
+# --force of the commands that ingest / featurize a raw dataset into their cache themselves
+ForceCache = Annotated[
+    bool,
+    typer.Option(
+        "--force",
+        help="Given captures or a raw dataset: ingest and compute the features again instead "
+        "of reusing the up-to-date cache.",
+    ),
+]
 # --json of every command that prints a summary
 AsJson = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
 

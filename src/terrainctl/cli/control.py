@@ -10,7 +10,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli._flags import options
-from terrainctl.cli.app import KeepGoingRaw, app, err, json_out, out
+from terrainctl.cli.app import ForceCache, KeepGoingRaw, app, err, json_out, out
 
 if TYPE_CHECKING:
     from terrainctl.core.energy import EnergyTable
@@ -68,6 +68,7 @@ def synth_controller(
     chart: ChartOpt = None,
     energy: EnergyOpt = None,
     keep_going: KeepGoingRaw = False,
+    force: ForceCache = False,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print controller.json (--chart: locomotion.json).")
     ] = False,
@@ -97,7 +98,7 @@ def synth_controller(
             raise ConfigError(msg)
         summary = stage.synth_controller(
             source, output, lift=lift, axis=axis, events=events, initial=initial,
-            captures=captures, step_event=step_event, keep_going=keep_going,
+            captures=captures, step_event=step_event, keep_going=keep_going, force=force,
         )  # fmt: skip
     _print_supervisor(summary, f"v_lift {lift:g}", events, as_json)
 

@@ -18,6 +18,7 @@ from rich.table import Table
 
 from terrainctl.cli import _flags
 from terrainctl.cli.app import (
+    ForceCache,
     KeepGoingRaw,
     app,
     err,
@@ -226,6 +227,7 @@ def train(
     label_with: _TrainLabelWith = None,
     captures: _TrainCaptures = None,
     keep_going: KeepGoingRaw = False,
+    force: ForceCache = False,
     as_json: _TrainAsJson = False,
 ) -> None:
     """Fit a classifier with cross-validated hyper-parameters; write MODEL.skops + MODEL.card.json.
@@ -248,7 +250,7 @@ def train(
         grid=parse_grid(grid), search=search, leakage_audit=leakage_audit, jobs=jobs,
         repeat=repeat, test_size=test_size, repeat_cycles=repeat_cycles,
         label_with=label_with, captures=captures, keep_going=keep_going, oof_probs=oof_probs,
-        drop_small=drop_small_classes,
+        drop_small=drop_small_classes, force=force,
     )  # fmt: skip
     result = _run_train(sources, output, options, scheduler)
     report_skipped(result.card.skipped_recordings)
@@ -512,6 +514,7 @@ def evaluate(
     cycles: _EvaluateCycles = None,
     collapse: _EvaluateCollapse = False,
     captures: _EvaluateCaptures = None,
+    force: ForceCache = False,
     as_json: _EvaluateAsJson = False,
 ) -> None:
     """Confusion matrix, precision / recall / F1 and quality gates; exit 5 when a gate fails.
@@ -539,6 +542,7 @@ def evaluate(
             cycles=decision_cycles,
             collapse=collapse,
             captures=captures,
+            force=force,
             minimums={
                 "accuracy": min_accuracy,
                 "macro_precision": min_precision,

@@ -36,21 +36,26 @@ if TYPE_CHECKING:
 
 
 def captures_of(
-    source: Path, cache: Path, *, keep_going: bool = False, executor: Executor | None = None
+    source: Path,
+    cache: Path,
+    *,
+    keep_going: bool = False,
+    executor: Executor | None = None,
+    force: bool = False,
 ) -> Path:
     """``source`` if it holds captures, else the dataset ingested into ``cache``/captures.
 
-    The cache is an ordinary captures folder: a re-run ingests only what changed. A
-    recording that fails to ingest raises IngestFailuresError (every failure, one line each)
-    unless ``keep_going``; its row then stays in the cache's recordings.parquet, and the
-    feature tables made from it list it as skipped.
+    The cache is an ordinary captures folder: a re-run ingests only what changed (``force``:
+    every recording again). A recording that fails to ingest raises IngestFailuresError
+    (every failure, one line each) unless ``keep_going``; its row then stays in the cache's
+    recordings.parquet, and the feature tables made from it list it as skipped.
     """
     if (source / "recordings.parquet").is_file():
         return source
     from terrainctl.stages.ingest import ingest
 
     captures = captures_cache(cache)
-    summary = ingest(source, captures, keep_going=True, executor=executor)
+    summary = ingest(source, captures, keep_going=True, executor=executor, force=force)
     if summary.failed and not keep_going:
         lines = [str(row["error"]) for row in summary.failed]
         raise IngestFailuresError(lines, "fix them, or pass --keep-going to go on without them")
@@ -69,12 +74,14 @@ def load_sources(
     cache: Path,
     params: dict[str, dict[str, Any]] | None = None,
     keep_going: bool = False,
+    force: bool = False,
 ) -> FeatureTable:
     """Feature tables from files, a features folder, captures or a raw dataset.
 
     For captures or a raw dataset the ``extractors`` run (with ``params``) into ``cache``,
     reusing tables whose inputs and parameters are unchanged; a raw dataset's recording
-    that fails to ingest is an error unless ``keep_going``. Zero samples is an error.
+    that fails to ingest is an error unless ``keep_going``; ``force`` recomputes the cache.
+    Zero samples is an error.
     """
     tables: list[FeatureTable] = []
     for source in sources:
@@ -84,7 +91,7 @@ def load_sources(
         if not source.is_dir():
             msg = f"{source}: no such feature table or dataset directory"
             raise DatasetError(msg)
-        tables += _from_directory(source, extractors, cache, params, keep_going)
+        tables += _from_directory(source, extractors, cache, params, keep_going, force)
     table = join_tables(tables)
     if len(table) == 0:
         why = "every recording gave no sample (see the dropped counts of `terrainctl features`)"
@@ -102,6 +109,7 @@ def _from_directory(
     cache: Path,
     params: dict[str, dict[str, Any]] | None,
     keep_going: bool = False,
+    force: bool = False,
 ) -> list[FeatureTable]:
     existing = sorted(source.glob("*.parquet"))
     is_features = existing and not (source / "recordings.parquet").is_file()
@@ -115,8 +123,8 @@ def _from_directory(
             msg = f"{source}: no {missing[0]}.parquet; compute it with `terrainctl features`"
             raise DatasetError(msg)
         return [read_feature_table(source / f"{e}.parquet") for e in extractors]
-    captures = captures_of(source, cache, keep_going=keep_going)
-    return features_of(captures, cache, extractors, params)
+    captures = captures_of(source, cache, keep_going=keep_going, force=force)
+    return features_of(captures, cache, extractors, params, force=force)
 
 
 def features_of(
@@ -124,13 +132,15 @@ def features_of(
     cache: Path,
     extractors: list[str] | None,
     params: dict[str, dict[str, Any]] | None = None,
+    *,
+    force: bool = False,
 ) -> list[FeatureTable]:
     """The ``extractors``' tables of ``captures``, computed into ``cache``/features (tables
-    whose inputs and parameters are unchanged are reused)."""
+    whose inputs and parameters are unchanged are reused unless ``force``)."""
     from terrainctl.stages.features import extract_features
 
     summaries = extract_features(
-        captures, features_cache(cache), extractors=extractors, params=params, reuse=True
+        captures, features_cache(cache), extractors=extractors, params=params, reuse=not force
     )
     return [read_feature_table(s.path) for s in summaries]
 
@@ -194,12 +204,18 @@ def check_card(card: dict[str, Any], table: FeatureTable, model: Path) -> None:
 
 
 def predict_probs(
-    model_path: Path, sources: list[Path], *, captures: Path | None = None, relabel: bool = True
+    model_path: Path,
+    sources: list[Path],
+    *,
+    captures: Path | None = None,
+    relabel: bool = True,
+    force: bool = False,
 ) -> ProbTable:
     """Probabilities of a model on feature tables (or a features folder / dataset).
 
     A model trained ``--label-with KEY`` gets its labels rebuilt the same way (from the
     captures' params) unless ``relabel`` is off (``--collapse`` scores terrain only).
+    ``force`` recomputes a dataset's cached captures and features.
     """
     model, card = load_model(model_path)
     tables = card["features"]["tables"]
@@ -209,6 +225,7 @@ def predict_probs(
         extractors=[t["extractor"] for t in tables],
         params={t["extractor"]: t["params"] for t in tables},
         cache=cache,
+        force=force,
     )
     check_card(card, table, model_path)
     if card.get("label_with") and relabel:

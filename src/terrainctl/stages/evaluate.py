@@ -104,7 +104,7 @@ class Evaluation:
 
 
 def _probabilities(
-    sources: list[Path], captures: Path | None, collapse: bool
+    sources: list[Path], captures: Path | None, collapse: bool, force: bool = False
 ) -> tuple[ProbTable, Path | None]:
     """The probability table to score and the model that made it (None for ``PROBS``)."""
     if not sources:
@@ -115,7 +115,9 @@ def _probabilities(
         if len(sources) < 2:
             msg = f"{model_path}: give the feature table(s) to evaluate it on after the model"
             raise ConfigError(msg)
-        probs = predict_probs(model_path, sources[1:], captures=captures, relabel=not collapse)
+        probs = predict_probs(
+            model_path, sources[1:], captures=captures, relabel=not collapse, force=force
+        )
         return probs, model_path
     if len(sources) == 1:
         return read_probs(sources[0]), None
@@ -195,17 +197,19 @@ def evaluate(
     cycles: int = 1,
     collapse: bool = False,
     captures: Path | None = None,
+    force: bool = False,
 ) -> Evaluation:
     """Score a model (``MODEL.skops FEATURES...``) or a probability table (``PROBS``).
 
     ``output`` receives the probability table scored (after ``split``, ``collapse`` and
     ``cycles``: one row per decision); ``cycles`` > 1 makes one decision per that many
-    consecutive samples of a recording (:func:`multi_cycle`).
+    consecutive samples of a recording (:func:`multi_cycle`). ``force`` recomputes a
+    dataset's cached captures and features.
     """
     if max_drop < 0:
         msg = f"--max-drop {max_drop}: must be >= 0 (the largest drop allowed)"
         raise ConfigError(msg)
-    probs, model_path = _probabilities(sources, captures, collapse)
+    probs, model_path = _probabilities(sources, captures, collapse, force)
     probs, chosen = select_split(probs, split)
     probs, left_out = _leave_out_dropped(probs, model_path)
     if collapse:

@@ -56,7 +56,13 @@ class ControllerSummary:
 
 
 def load_trials(
-    source: Path, *, axis: str, captures: Path | None, cache: Path, keep_going: bool = False
+    source: Path,
+    *,
+    axis: str,
+    captures: Path | None,
+    cache: Path,
+    keep_going: bool = False,
+    force: bool = False,
 ) -> Trials:
     """Trials from an accel-trial table (+ captures) or from captures / a raw dataset."""
     from terrainctl.io.capture_reader import find_captures, recording_params
@@ -67,8 +73,8 @@ def load_trials(
     else:
         from terrainctl.stages._inputs import captures_of, features_of
 
-        captures = captures_of(source, cache, keep_going=keep_going)
-        table = features_of(captures, cache, ["accel-trial"])[0]
+        captures = captures_of(source, cache, keep_going=keep_going, force=force)
+        table = features_of(captures, cache, ["accel-trial"], force=force)[0]
     if table.sources[0].extractor != "accel-trial":
         msg = f"{source}: a {table.sources[0].extractor} table; synth-controller reads accel-trial"
         raise DatasetError(msg)
@@ -120,16 +126,19 @@ def synth_controller(
     step_event: bool = False,
     plots: bool = True,
     keep_going: bool = False,
+    force: bool = False,
 ) -> ControllerSummary:
-    """Build, check and write the controller directory."""
+    """Build, check and write the controller directory (``force``: recompute the trials of a
+    captures folder or raw dataset instead of reusing the cache under ``out``)."""
     from terrainctl.core.terrains import ABBREV
 
     if axis not in ("x", "y", "z"):
         msg = f"axis {axis!r}: use x, y or z"
         raise ConfigError(msg, param="axis")
     trials = load_trials(
-        source, axis=axis, captures=captures, cache=cache_dir(out), keep_going=keep_going
-    )
+        source, axis=axis, captures=captures, cache=cache_dir(out), keep_going=keep_going,
+        force=force,
+    )  # fmt: skip
     tables = speed_tables(trials.terrain, trials.v_lift, trials.v_down, trials.std)
     chosen = _speed_table_at(tables, lift)
     sup = build_supervisor(chosen.optimum(), events=events, abbrev=ABBREV, initial=initial)

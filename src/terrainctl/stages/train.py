@@ -73,6 +73,7 @@ class TrainOptions:
     label_with: str | None = None
     captures: Path | None = None
     keep_going: bool = False
+    force: bool = False
     oof_probs: Path | None = None
     drop_small: bool = False
 
@@ -291,7 +292,11 @@ def _labelled_table(sources: list[Path], cache: Path, options: TrainOptions) -> 
     """The sources' joined feature table, relabelled ``--label-with``, every value finite
     and every sample labelled."""
     table = load_sources(
-        sources, extractors=options.extractors, cache=cache, keep_going=options.keep_going
+        sources,
+        extractors=options.extractors,
+        cache=cache,
+        keep_going=options.keep_going,
+        force=options.force,
     )
     if options.label_with is not None:
         table = relabel(table, options.label_with, options.captures, sources[0], cache)
