@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from sklearn.base import BaseEstimator, ClassifierMixin
 
-from terrainctl.core.model_selection import _coarse, _neighbours, cv_splits, out_of_fold, select
+from terrainctl.core.model_selection import _coarse, _neighbours, cv_splits, select
 from terrainctl.core.models import MODELS, ModelSpec, build_pipeline
+from terrainctl.core.resampling import out_of_fold
 from terrainctl.errors import ConfigError
 from terrainctl.io.documents import validate
 from terrainctl.io.model_store import load_model

@@ -1,6 +1,6 @@
 """The papers' mathematics and the learning core: pure numpy / scipy / scikit-learn.
 
-Holds the estimators and their selection (models, model_selection, kernel_cv, hmm_meta,
+Holds the estimators and their selection (models, model_selection, resampling, kernel_cv, hmm_meta,
 calibration), metrics, the fusion rules, the gait-speed supervisor (supervisor) and its
 Discrete Event System check (supervisor_des), the locomotion chart, the energy model, the
 classifier streams and filters (simulation), a route's replay (replay), the distance it

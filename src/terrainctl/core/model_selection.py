@@ -1,4 +1,6 @@
-"""Model selection: grouped folds, the grid search, the final fit, repeated random splits.
+"""Model selection: grouped folds, the grid search and the final fit (calibrated where the
+model needs it). Out-of-fold probabilities and repeated random splits, which score a chosen
+point again, are in :mod:`terrainctl.core.resampling`.
 
 Cross-validation is grouped by default: the samples of one group (a run, a recording,
 a session) are never on both sides of a fold. The reported CV score is the chosen grid
@@ -94,7 +96,7 @@ class FitResult:
 
 
 @contextmanager
-def _quiet_fit() -> Iterator[None]:
+def quiet_fit() -> Iterator[None]:
     """Silence sklearn's per-fit chatter: a fold missing a class, a collinear QDA, an MLP
     that stops at max_iter are scored (or fitted) like any other. OpenMP (HistGradientBoosting)
     runs on one thread: folds are the parallel unit (``jobs``), and OpenMP threads that wait
@@ -108,7 +110,7 @@ def _quiet_fit() -> Iterator[None]:
 
 
 @contextmanager
-def _threads() -> Iterator[None]:
+def fit_threads() -> Iterator[None]:
     """joblib on threads: the calibration folds of LIBSVM (which releases the GIL) start in
     milliseconds instead of spawning worker processes."""
     from joblib import parallel_config
@@ -156,7 +158,7 @@ def _fold_fits(
     from sklearn.base import clone
     from sklearn.utils.parallel import Parallel, delayed
 
-    with _quiet_fit():
+    with quiet_fit():
         results = Parallel(n_jobs=jobs)(
             delayed(_fold_fit)(clone(pipeline), features, y, train, test, decide)
             for train, test in splits
@@ -270,7 +272,7 @@ def _score_points(
     from terrainctl.core import kernel_cv
 
     if kernel_cv.applies(base, points, len(y)):
-        with _quiet_fit():
+        with quiet_fit():
             table, decided = kernel_cv.fold_fits(
                 base, points, features, y, splits, jobs, decide=decide
             )
@@ -450,7 +452,7 @@ def _calibrated_on_selection(
 
     assert selection.decisions is not None
     final = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
-    with _quiet_fit():
+    with quiet_fit():
         final.fit(features, y)
     clf = final.steps[-1][1]
     final.steps[-1] = ("clf", sigmoid_on_decisions(clf, selection.decisions, y, selection.splits))
@@ -531,7 +533,7 @@ def fit_model(
         final, probability = final_pipeline(
             spec, chosen.params, y, groups, scaler=scaler, seed=seed, jobs=jobs
         )
-        with _quiet_fit(), _threads():
+        with quiet_fit(), fit_threads():
             final.fit(features, y)
         if spec.calibrate:
             final.set_params(clf__n_jobs=None)  # the model file does not depend on --jobs
@@ -546,135 +548,3 @@ def fit_model(
         time.perf_counter() - start,
         selection.search,
     )
-
-
-def out_of_fold(
-    spec: ModelSpec,
-    params: dict[str, Any],
-    features: NDArray[np.float64],
-    y: NDArray[Any],
-    groups: NDArray[Any],
-    splits: Splits,
-    *,
-    scaler: str,
-    seed: int,
-    jobs: int = 1,
-) -> tuple[NDArray[np.float64], list[str]]:
-    """(n, k) probabilities of each row from the final pipeline fit without its fold.
-
-    Each row is predicted by a model fit (and, for SVMs / ridge, calibrated) on the other
-    folds only, so with grouped ``splits`` no row's model saw its group. Classes absent
-    from a training part get probability 0 there. Returns the probabilities and classes.
-    """
-    classes = sorted(set(y.tolist()))
-    proba = np.zeros((len(y), len(classes)))
-    covered = np.zeros(len(y), dtype=bool)
-    for train, test in splits:
-        model, _ = final_pipeline(
-            spec, params, y[train], groups[train], scaler=scaler, seed=seed, jobs=jobs
-        )
-        with _quiet_fit(), _threads():
-            model.fit(features[train], y[train])
-        columns = np.array([classes.index(str(c)) for c in model.classes_], dtype=np.intp)
-        proba[np.ix_(test, columns)] = model.predict_proba(features[test])
-        covered[test] = True
-    if not covered.all():
-        msg = "out-of-fold probabilities: the folds do not cover every row"
-        raise ConfigError(msg)
-    return proba, classes
-
-
-def repeated_splits(
-    spec: ModelSpec,
-    params: dict[str, Any],
-    features: NDArray[np.float64],
-    y: NDArray[Any],
-    groups: NDArray[Any],
-    *,
-    scaler: str,
-    protocol: str,
-    repeats: int,
-    test_size: float,
-    seed: int,
-    on_split: Callable[[int, int], None] | None = None,
-    cycles: int = 1,
-    recordings: NDArray[Any] | None = None,
-    times_ns: NDArray[np.int64] | None = None,
-    collapse: bool = False,
-) -> dict[str, Any]:
-    """Mean classification rate over ``repeats`` random train/test splits (seed 001's
-    protocol: 50 splits), in total and per class, with ``params`` fixed.
-
-    ``grouped`` holds whole groups out (GroupShuffleSplit); ``stratified`` splits samples
-    at random within classes (StratifiedShuffleSplit), as the seed did. ``cycles`` > 1 also
-    scores one decision per ``cycles`` consecutive test samples of a recording (the product
-    of their probabilities: seed 001's multi-cycle decision). ``collapse`` scores
-    ``label/param`` classes by their label alone (seed 001 Table IV's 10-way classifiers,
-    rated per terrain).
-    """
-    from sklearn.base import clone
-    from sklearn.metrics import recall_score
-    from sklearn.model_selection import GroupShuffleSplit, StratifiedShuffleSplit
-
-    from terrainctl.core.fusion import combine, consecutive_windows
-
-    if repeats < 1:
-        raise ConfigError(f"repeats {repeats}: need 1 or more", param="repeats")
-    if not 0 < test_size < 1:
-        msg = f"test size {test_size}: the test share must lie strictly between 0 and 1"
-        raise ConfigError(msg, param="test size")
-    base = clone(build_pipeline(spec, scaler=scaler, seed=seed)).set_params(**params)
-
-    def head(labels: NDArray[Any]) -> NDArray[Any]:
-        if not collapse:
-            return labels
-        return np.array([str(v).split("/", 1)[0] for v in labels], dtype=object)
-
-    classes = sorted(set(head(y).tolist()))
-    if protocol == "grouped":
-        splits = GroupShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
-        pairs = splits.split(features, y, groups)
-    else:
-        splits = StratifiedShuffleSplit(n_splits=repeats, test_size=test_size, random_state=seed)
-        pairs = splits.split(features, y)
-    totals, per_class, multi = [], [], []
-    for i, (train, test) in enumerate(pairs):
-        try:
-            with _quiet_fit():
-                model = clone(base).fit(features[train], y[train])
-        except (ValueError, np.linalg.LinAlgError) as err:
-            msg = (
-                f"repeated splits: split {i + 1} cannot be fit ({str(err).splitlines()[0]}); "
-                "a class has too few training samples there"
-            )
-            raise ConfigError(msg, param="repeated splits") from None
-        predicted = head(model.predict(features[test]))
-        truth = head(y[test])
-        if cycles > 1 and recordings is not None and times_ns is not None:
-            windows, _ = consecutive_windows(recordings[test], times_ns[test], cycles)
-            if len(windows):
-                proba = model.predict_proba(features[test])
-                fused = combine(np.transpose(proba[windows], (1, 0, 2)), "product")
-                decided = np.asarray(model.classes_)[np.argmax(fused, axis=1)]
-                multi.append(float(np.mean(head(decided) == truth[windows[:, 0]])))
-        totals.append(float(np.mean(predicted == truth)))
-        present = [c for c in classes if (truth == c).any()]
-        recalls = recall_score(truth, predicted, labels=present, average=None, zero_division=0.0)
-        row = dict.fromkeys(classes, np.nan) | dict(zip(present, recalls, strict=True))
-        per_class.append([row[c] for c in classes])
-        if on_split is not None:
-            on_split(i + 1, repeats)
-    rates = np.nanmean(np.array(per_class, dtype=float), axis=0)
-    return {
-        "collapsed": collapse,
-        "repeats": repeats,
-        "protocol": protocol,
-        "test_size": test_size,
-        "total": float(np.mean(totals)),
-        "total_std": float(np.std(totals)),
-        "cycles": cycles,
-        "total_cycles": float(np.mean(multi)) if multi else None,
-        "per_class": {
-            c: None if np.isnan(r) else float(r) for c, r in zip(classes, rates, strict=True)
-        },
-    }

@@ -27,11 +27,10 @@ from terrainctl.core.model_selection import (
     Selection,
     fit_model,
     groups_per_class,
-    out_of_fold,
-    repeated_splits,
     select,
 )
 from terrainctl.core.models import AUTO_PORTFOLIO, ModelSpec, model_spec
+from terrainctl.core.resampling import out_of_fold, repeated_splits
 from terrainctl.errors import ConfigError, DatasetError
 from terrainctl.execution import fold_parallelism
 from terrainctl.io.cache import cache_dir
