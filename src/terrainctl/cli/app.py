@@ -105,6 +105,11 @@ def error_line(text: str) -> None:
     err.print(f"[red]error:[/red] {escape(text)}", highlight=False, soft_wrap=True)
 
 
+def deprecated(old: str, new: str) -> None:
+    """The one-line notice on stderr for an old spelling that still works (hidden)."""
+    err.print(escape(f"warning: {old} is deprecated; use {new}"), highlight=False, soft_wrap=True)
+
+
 def report_skipped(skipped: list[dict[str, str]]) -> None:
     """The recordings a --keep-going run went on without, one line each on stderr."""
     for s in skipped:

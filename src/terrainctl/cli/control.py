@@ -10,7 +10,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from terrainctl.cli._flags import options
-from terrainctl.cli.app import ForceCache, KeepGoingRaw, app, err, json_out, out
+from terrainctl.cli.app import ForceCache, KeepGoingRaw, app, deprecated, json_out, out
 
 if TYPE_CHECKING:
     from terrainctl.core.energy import EnergyTable
@@ -212,7 +212,7 @@ def energy(
 
     flag = "--gait-cycles"
     if cycles is not None:
-        err.print("warning: energy --cycles is deprecated; use --gait-cycles", highlight=False)
+        deprecated("energy --cycles", "--gait-cycles")
         gait_cycles, flag = cycles, "--cycles"
     with options({"gait cycles": flag}):
         table = energy_table(captures, voltage=voltage, cycles=gait_cycles, output=output)

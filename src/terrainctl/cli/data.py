@@ -22,6 +22,7 @@ from terrainctl.cli.app import (
     AsJson,
     KeepGoingRaw,
     app,
+    deprecated,
     err,
     error_line,
     executor_for,
@@ -259,8 +260,7 @@ def _synth_output(output: Path | None, extra: list[str]) -> Path:
     if len(extra) > 1 or (extra and output is not None):
         raise typer.BadParameter(f"unexpected extra argument {extra[-1]!r}; give only -o OUT_DIR")
     if extra:
-        err.print(escape(f"warning: OUT_DIR as an argument is deprecated; use -o {extra[0]}"),
-                  highlight=False, soft_wrap=True)  # fmt: skip
+        deprecated("OUT_DIR as an argument", f"-o {extra[0]}")
         return Path(extra[0])
     if output is None:
         raise typer.BadParameter("missing: the folder to write", param_hint="'-o' / '--output'")

@@ -21,6 +21,7 @@ from terrainctl.cli.app import (
     ForceCache,
     KeepGoingRaw,
     app,
+    deprecated,
     err,
     executor_for,
     json_out,
@@ -72,11 +73,6 @@ def fixes(hints: dict[str, str]) -> Iterator[None]:
         hinted = copy.copy(error)
         hinted.args = (f"{error}; {hints[error.param]}", *error.args[1:])
         raise hinted from None
-
-
-def deprecated(old_flag: str, new_flag: str) -> None:
-    """The one-line notice for a hidden old option name, on stderr."""
-    err.print(f"warning: {old_flag} is deprecated; use {new_flag}", highlight=False)
 
 
 def _value(text: str) -> Any:
@@ -578,6 +574,7 @@ def _print_report(report: Report) -> None:
             "training.recording_ids); not a held-out score[/yellow]"
         )
     if s.absent:
-        out.print(f"no test samples of: {', '.join(s.absent)} (left out of macro averages)")
+        out.print(escape(f"no test samples of: {', '.join(s.absent)} (left out of macro averages)"),
+                  highlight=False)  # fmt: skip
     if report.pairing == "by-label":
         out.print("[yellow]paired by label: for reproducing tables only[/yellow]")
